@@ -163,20 +163,30 @@ def test_a_late_timer_publishes_the_missed_samples_one_period_apart(ros_context,
     assert int(values['samples published late']) == node.late
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    'open defect: once in three full-suite runs on a loaded 2-core machine the efforts of this '
-    '200 Hz noise-free run differed from Simulator.run by up to 0.014 A (stamps and layout '
-    'correct); it has not reproduced alone. The bit-equality of the 100 Hz test above holds.'))
 def test_the_mock_process_streams_under_a_namespace_with_wall_clock_stamps(ros_context):
-    """-r __ns:=/xarm moves every topic; start_time now stamps from the wall clock at 1/rate."""
+    """-r __ns:=/xarm moves every topic; start_time now stamps from the wall clock at 1/rate.
+
+    The samples are compared from the one the listener got first, found from the stamp of
+    sample 0 that the diagnostics report: across processes DDS may lose the first samples
+    (the subscriber's side of discovery matches a moment after the publisher's; one lost
+    sample once showed as efforts off by 0.014 A, the change over one 5 ms period).
+    """
     listener = Listener(ros_context, '/xarm')
+
+    def mock_status():
+        """Return the mock's last diagnostics status that reports the stamp of sample 0."""
+        statuses = [s for d in listener.diagnostics for s in d.status
+                    if s.name.startswith('/xarm/mock_xarm')
+                    and any(kv.key == 'first stamp [ns]' and kv.value for kv in s.values)]
+        return statuses[-1] if statuses else None
+
     before = time.time_ns()
     process = subprocess.Popen(
         [str(BIN / 'mock_xarm'), '--ros-args', '-r', '__ns:=/xarm', '-p', 'rate_hz:=200',
          '-p', 'wait_for_subscribers:=1', '-p', 'noise:=false'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
-        assert listener.spin_until(lambda: listener.complete(100) and listener.diagnostics,
+        assert listener.spin_until(lambda: listener.complete(100) and mock_status() is not None,
                                    timeout=60.0)
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=10) == 0
@@ -186,14 +196,18 @@ def test_the_mock_process_streams_under_a_namespace_with_wall_clock_stamps(ros_c
         _, err = process.communicate(timeout=10)
         listener.close()
     after = time.time_ns()
+    status = mock_status()
+    values = {kv.key: kv.value for kv in status.values}
+    first = int(values['first stamp [ns]'])
+    assert before <= first <= after  # the simulated clock started at now()
     stamps = np.array([stamp_ns(m.header) for m in listener.joint_states])
     assert set(np.diff(stamps)) == {5_000_000}
-    assert before <= stamps[0] <= after  # the simulated clock started at now()
-    run = Simulator('paper_u_cycle', rate_hz=200, noise=False).run(len(stamps) / 200.0)
-    np.testing.assert_array_equal([m.effort for m in listener.joint_states], run.effort)
-    status = next(s for d in listener.diagnostics for s in d.status
-                  if s.name.startswith('/xarm/mock_xarm'))
-    values = {kv.key: kv.value for kv in status.values}
+    skipped, rest = divmod(int(stamps[0]) - first, 5_000_000)
+    assert rest == 0 and 0 <= skipped < 20, (skipped, rest)
+    run = Simulator('paper_u_cycle', rate_hz=200, noise=False).run(
+        (skipped + len(stamps)) / 200.0)
+    np.testing.assert_array_equal([m.effort for m in listener.joint_states],
+                                  run.effort[skipped:])
     assert values['rate [Hz]'] == '200' and values['scenario'] == 'paper_u_cycle'
     assert 'Traceback' not in err
 

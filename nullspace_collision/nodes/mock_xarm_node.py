@@ -38,8 +38,14 @@ Parameters (read-only):
     (and the timer); ``epoch``: the simulator's own stamps (2023-11-14T22:13:20Z + k /
     rate_hz), the same on every run, for reproducible recordings.
 ``wait_for_subscribers`` (0)
-    hold sample 0 until ``joint_states`` has this many subscribers, so that nobody misses
-    the start of the scenario (0: start at once).
+    hold sample 0 until ``joint_states`` has this many subscribers, and then
+    :data:`DISCOVERY_SETTLE` longer, so that nobody misses the start of the scenario (0:
+    start at once). The publisher counts a subscriber as soon as it has discovered the
+    subscriber's reader; the subscriber's side matches the publisher's writer a moment
+    later, and a volatile reader loses what was published in between. In a separate
+    process on a busy 2-core machine that lost sample 0 about once in three full test runs,
+    so the mock waits a little past the count. The diagnostics give the stamp of sample 0
+    (``first stamp [ns]``), from which a subscriber can tell which sample it got first.
 
 Every topic is relative, so ``-r __ns:=/xarm`` and remapping work. A bad parameter stops the
 node before it publishes, with one line naming it and exit code 2.
@@ -86,6 +92,9 @@ JOINT_STATES_DEPTH = 10
 TRUTH_DEPTH = 100
 #: Most samples published in one timer tick when catching up (one second at 1 kHz).
 MAX_BURST = 1000
+#: Extra wait after ``wait_for_subscribers`` is met, for the subscriber's side of DDS
+#: discovery to match the writer before sample 0 goes out [s].
+DISCOVERY_SETTLE = 0.25
 #: ROS parameters every node has (accepted, not the mock's).
 _STANDARD = frozenset({'use_sim_time', 'start_type_description_service'})
 
@@ -253,6 +262,7 @@ class MockXarmNode(Node):
         self._late_since_diag = 0
         self.finished = self._next is None
         self._started_ns: int | None = None
+        self._subscribed_ns: int | None = None
         self._stamp0 = 0
         self._sample: SimSample | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -278,12 +288,24 @@ class MockXarmNode(Node):
         else:
             self._stamp0 = EPOCH_NS
 
+    def _subscribers_ready(self) -> bool:
+        """Tell whether sample 0 may go out: enough subscribers, matched for a while."""
+        wanted = self.settings.wait_for_subscribers
+        if not wanted:
+            return True
+        if self.pub_joint_states.get_subscription_count() < wanted:
+            self._subscribed_ns = None
+            return False
+        now = time.monotonic_ns()
+        if self._subscribed_ns is None:
+            self._subscribed_ns = now
+        return now - self._subscribed_ns >= DISCOVERY_SETTLE * 1e9
+
     def _on_tick(self) -> None:
         if self.finished:
             return
         if self._started_ns is None:
-            if self.pub_joint_states.get_subscription_count() < \
-                    self.settings.wait_for_subscribers:
+            if not self._subscribers_ready():
                 return
             self._start()
         assert self._started_ns is not None
@@ -370,6 +392,7 @@ class MockXarmNode(Node):
             'command': '' if sample is None else str(sample.command),
             'collision': '' if sample is None else str(sample.collision).lower(),
             'start_time': self.settings.start_time,
+            'first stamp [ns]': '' if self._started_ns is None else str(self._stamp0),
             'seed': str(self.settings.seed),
         }
         return DiagnosticStatus(
