@@ -13,9 +13,10 @@ import shutil
 
 import numpy as np
 import pytest
+import yaml
 
 from nullspace_collision import cli
-from nullspace_collision.bag.reader import open_bag, read_joint_states
+from nullspace_collision.bag.reader import open_bag, read_joint_states, read_topic_arrays
 from nullspace_collision.commands.analyze import analyze_bag, detector_setup, summarize
 from nullspace_collision.compensation_file import load_compensation
 from nullspace_collision.sim import load_scenario
@@ -81,17 +82,78 @@ def test_bag_contents_match_the_manifest_and_readme(bag: str) -> None:
     assert f'`{bag}`' in README.read_text(encoding='utf-8')
 
 
-@pytest.mark.parametrize('bag', ['paper_u_cycle_fast100', 'ident_torque_constants'])
-def test_readme_command_regenerates_the_bag_byte_for_byte(bag: str, tmp_path: Path) -> None:
-    """The README's command, run again, writes the same .mcap and metadata.yaml bytes."""
+#: How far a regenerated bag may stray from the shipped one. The simulator's sines, IK and
+#: contact forces go through numpy's SIMD kernels and OpenBLAS, whose last bits differ from one
+#: CPU to the next; the driver model then rounds to float32 and to whole mA, so now and then a
+#: 1e-16 difference lands on the other side of a rounding step.
+FLOAT32_STEPS = 2  # q and dq: within two float32 steps of the value
+CURRENT_QUANTUM = 1e-3  # the simulated controller's current resolution [A]
+MAX_QUANTUM_FLIPS = 1e-3  # at most this fraction of the currents one quantum off (>= 5 allowed)
+WRENCH_ATOL = 1e-9  # ground-truth wrenches are float64 sums [N, N·m]
+
+
+def regenerate(bag: str, folder: Path) -> tuple[Path, Path | None]:
+    """Run the README's command of ``bag`` into ``folder``; return the bag and its sidecar."""
     args = readme_command(bag)
-    args = [str(tmp_path / a[len('bags/'):]) if a.startswith('bags/') else a for a in args]
+    args = [str(folder / a[len('bags/'):]) if a.startswith('bags/') else a for a in args]
     assert cli.main(args) == 0
+    sidecar = Path(args[args.index('--payloads') + 1]) if '--payloads' in args else None
+    return folder / bag, sidecar
+
+
+def assert_same_values(fresh: Path, shipped: Path) -> None:
+    """Assert two bags hold the same messages within the tolerances above."""
+    with open_bag(fresh) as a, open_bag(shipped) as b:
+        assert a.metadata is not None and b.metadata is not None
+        assert a.metadata.custom_data == b.metadata.custom_data
+        assert {t: i.count for t, i in a.topics.items()} == \
+            {t: i.count for t, i in b.topics.items()}
+        assert {t: i.msgtype for t, i in a.topics.items()} == \
+            {t: i.msgtype for t, i in b.topics.items()}
+        topics = list(a.topics)
+    new, old = read_joint_states(fresh), read_joint_states(shipped)
+    assert new.names == old.names
+    np.testing.assert_array_equal(new.stamp_ns, old.stamp_ns)
+    for name in ('position', 'velocity'):
+        got, want = getattr(new, name), getattr(old, name)
+        step = np.spacing(np.abs(want).astype(np.float32)).astype(np.float64)
+        assert np.all(np.abs(got - want) <= FLOAT32_STEPS * step), name
+    off = np.abs(new.effort - old.effort)
+    flips = int(np.count_nonzero(off > 1e-6))
+    assert np.all(off <= CURRENT_QUANTUM * (1 + 1e-3)), off.max()
+    assert flips <= max(5, MAX_QUANTUM_FLIPS * off.size), flips
+    for topic in topics[1:]:
+        got, want = read_topic_arrays(fresh, topic), read_topic_arrays(shipped, topic)
+        np.testing.assert_array_equal(got.log_time_ns, want.log_time_ns)
+        if want.values.dtype.kind == 'f':
+            np.testing.assert_allclose(got.values, want.values, rtol=0, atol=WRENCH_ATOL)
+        else:  # command numbers and collision flags come from the program: exact
+            np.testing.assert_array_equal(got.values, want.values)
+
+
+@pytest.mark.parametrize('bag', ['paper_u_cycle_fast100', 'ident_torque_constants'])
+def test_readme_command_regenerates_the_bag_values(bag: str, tmp_path: Path) -> None:
+    """The README's command, run again on any CPU, writes the shipped bag's values."""
+    fresh, sidecar = regenerate(bag, tmp_path)
+    assert_same_values(fresh, BAGS / bag)
+    if sidecar is not None:
+        got = yaml.safe_load(sidecar.read_text(encoding='utf-8'))
+        want = yaml.safe_load((BAGS / sidecar.name).read_text(encoding='utf-8'))
+        assert got.keys() == want.keys() and len(got['segments']) == len(want['segments'])
+        for a, b in zip(got['segments'], want['segments'], strict=True):
+            assert a['mass'] == b['mass'] and a['com'] == pytest.approx(b['com'], abs=1e-12)
+            assert (a['start'], a['end']) == pytest.approx((b['start'], b['end']), abs=1e-9)
+
+
+def test_the_same_arrays_give_the_same_bytes(tmp_path: Path) -> None:
+    """On one machine the writer is deterministic: the same command twice, the same bytes."""
+    bag = 'ident_torque_constants'
+    first, sidecar_a = regenerate(bag, tmp_path / 'a')
+    second, sidecar_b = regenerate(bag, tmp_path / 'b')
     for name in (f'{bag}_0.mcap', 'metadata.yaml'):
-        assert (tmp_path / bag / name).read_bytes() == (BAGS / bag / name).read_bytes(), name
-    if '--payloads' in args:
-        sidecar = Path(args[args.index('--payloads') + 1]).name
-        assert (tmp_path / sidecar).read_bytes() == (BAGS / sidecar).read_bytes()
+        assert (first / name).read_bytes() == (second / name).read_bytes(), name
+    assert sidecar_a is not None and sidecar_b is not None
+    assert sidecar_a.read_bytes() == sidecar_b.read_bytes()
 
 
 def test_identification_bags_reproduce_the_shipped_parameters(tmp_path: Path) -> None:

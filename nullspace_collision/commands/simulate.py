@@ -18,7 +18,10 @@ time = stamp), so the offline tools read it as they read a recording of the mock
   (geometry_msgs/WrenchStamped, ``frame_id`` ``link_base``, the sample's stamp).
 
 One message of each per sample, in the mock's publishing order. The bag writer is
-deterministic, so the same scenario, seed and rate give the same bytes. ``--payloads OUT``
+deterministic, so on one machine the same scenario, seed and rate give the same bytes; on
+another CPU the same values within the driver model's rounding (last bits of numpy's SIMD
+kernels and BLAS differ between processors, and a few samples may land one float32 or 1 mA
+step apart). ``--payloads OUT``
 writes the payload sidecar of the run (which payload hung on the flange when, for
 ``identify --payloads``).
 """
