@@ -27,22 +27,20 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-import fcntl
 import inspect
 import os
 from pathlib import Path
-import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
-from typing import Any, TextIO
+from typing import Any
 
 from benchinfo import print_table
 from detection_quality import identified_config, load_average, save
 import numpy as np
 import yaml
+
+from nullspace_collision.supervisor import Child, DomainLease, ros_environment
 
 NAME = 'latency'
 HERE = Path(__file__).resolve().parent
@@ -55,43 +53,6 @@ SPIN_MARGIN_NS = 250_000
 DRAIN_S = 0.6
 WARMUP_S = 2.0
 DISCOVERY_TIMEOUT_S = 60.0
-#: The same lock directory as test/conftest.py: benches and tests never share a domain.
-LOCK_DIR = Path(tempfile.gettempdir()) / 'nullspace_collision_domains'
-
-
-class DomainLease:
-    """A ROS_DOMAIN_ID in 1..100 held with an exclusive file lock for this run."""
-
-    def __init__(self) -> None:
-        LOCK_DIR.mkdir(exist_ok=True)
-        ids = list(range(1, 101))
-        random.shuffle(ids)
-        for domain in ids:
-            handle = open(LOCK_DIR / f'{domain}.lock', 'w')  # held open: the lock
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                handle.close()
-                continue
-            self.domain_id = domain
-            self._handle: TextIO = handle
-            return
-        raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
-
-    def release(self) -> None:
-        """Give the domain back."""
-        self._handle.close()
-
-
-def child_environment(domain: int) -> dict[str, str]:
-    """Return the environment of the node processes: loopback DDS on ``domain``."""
-    env = dict(os.environ)
-    env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                'RMW_IMPLEMENTATION': env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp'),
-                'PYTHONUNBUFFERED': '1'})
-    return env
-
-
 def write_parameters(path: Path, threshold: float) -> Path:
     """Write the detector's parameters file (identified compensation) to ``path``."""
     values = identified_config(threshold=threshold).to_parameters()
@@ -344,34 +305,14 @@ def pair_flags(flags: Sequence[tuple[int, int, int]],
     return {seq: received for seq, (_, received) in best.items()}, unmapped
 
 
-def start_nodes(env: dict[str, str], params: Path, logs: Path) -> list[subprocess.Popen[bytes]]:
+def start_nodes(env: dict[str, str], params: Path, logs: Path) -> list[Child]:
     """Start the detector and the relay as real processes; return them."""
     commands = {
         'detector': [sys.executable, '-m', 'nullspace_collision.nodes.detector_node',
                      '--ros-args', '--params-file', str(params)],
         'relay': [sys.executable, str(HERE / 'relay_node.py')],
     }
-    procs = []
-    for name, command in commands.items():
-        with open(logs / f'{name}.log', 'wb') as log:  # the child keeps its own descriptor
-            procs.append(subprocess.Popen(command, env=env, stdout=log,
-                                          stderr=subprocess.STDOUT))
-    return procs
-
-
-def stop_nodes(procs: Sequence[subprocess.Popen[bytes]]) -> list[int | None]:
-    """Interrupt the node processes this run started (by pid) and return their exit codes."""
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    codes: list[int | None] = []
-    for proc in procs:
-        try:
-            codes.append(proc.wait(timeout=10))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            codes.append(proc.wait(timeout=5))
-    return codes
+    return [Child(name, command, env, logs / f'{name}.log') for name, command in commands.items()]
 
 
 def measure(rates: Sequence[float], duration: float, threshold: float) -> dict[str, Any]:
@@ -385,7 +326,7 @@ def measure(rates: Sequence[float], duration: float, threshold: float) -> dict[s
     lease = DomainLease()
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env = child_environment(lease.domain_id)
+    env = ros_environment(lease.domain_id)
     results: dict[str, Any] = {'domain_id': lease.domain_id, 'rates': {}}
     with tempfile.TemporaryDirectory(prefix='nullspace_latency_') as tmp:
         tmp_path = Path(tmp)
@@ -423,11 +364,9 @@ def measure(rates: Sequence[float], duration: float, threshold: float) -> dict[s
             if bench is not None:
                 bench.node.destroy_node()
             context.try_shutdown()
-            codes = stop_nodes(procs)
-            results['exit_codes'] = {'detector': codes[0], 'relay': codes[1]}
-            for name in ('detector', 'relay'):
-                text = (tmp_path / f'{name}.log').read_text(encoding='utf-8', errors='replace')
-                results[f'{name}_log_tail'] = text.strip().splitlines()[-5:]
+            for proc in procs:
+                results.setdefault('exit_codes', {})[proc.name] = proc.stop()
+                results[f'{proc.name}_log_tail'] = proc.tail().splitlines()
             lease.release()
     return results
 

@@ -33,8 +33,6 @@ from collections.abc import Sequence
 import os
 from pathlib import Path
 import resource
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -286,22 +284,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     sample_every = args.sample_every or (0.5 if args.quick else 5.0)
     window_s = 2.0 if args.quick else 4.0
 
-    from nullspace_collision.commands.demo import DomainLease
+    from nullspace_collision.supervisor import Child, DomainLease, ros_environment
 
     load_before = load_average()
     lease = DomainLease()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env = ros_environment(lease.domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     with tempfile.TemporaryDirectory(prefix='soak_') as tmp:
         folder = Path(tmp)
         params, stale_timeout = detector_params(folder, args.threshold)
         print(f'simulating a {window_s:g} s window at {args.rate:g} Hz ...', flush=True)
         messages = make_messages(args.rate, window_s)
-        log = open(folder / 'detector.log', 'wb')  # the child keeps its own descriptor
-        proc = subprocess.Popen([sys.executable, '-m', 'nullspace_collision.nodes.detector_node',
-                                 '--ros-args', '--params-file', str(params)],
-                                env=env, stdout=log, stderr=subprocess.STDOUT)
+        proc = Child('detector', [sys.executable, '-m', 'nullspace_collision.nodes.detector_node',
+                                  '--ros-args', '--params-file', str(params)],
+                     env, folder / 'detector.log')
         watcher = Watcher(lease.domain_id)
         try:
             watcher.wait_connected(DISCOVERY_TIMEOUT)
@@ -320,16 +316,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             figures = summarise(record, watcher, warmup, own_cpu, stale_timeout)
         finally:
             watcher.close()
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(timeout=5)
-            log.close()
-            exit_code = proc.returncode
-            detector_log = (folder / 'detector.log').read_text(errors='replace')
+            exit_code = proc.stop()
+            detector_log = proc.output()
             lease.release()
     det, mem = figures['detector'], figures['memory']
     targets = {

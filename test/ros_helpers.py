@@ -13,16 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
 import threading
 import time
 from typing import Any
 
-from conftest import DomainLease
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -37,6 +33,8 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from nullspace_collision.nodes.conversions import joint_state, stamp_to_ns
+from nullspace_collision.supervisor import Child, DomainLease
+from nullspace_collision.supervisor import ros_environment as ros_env
 
 REPO = Path(__file__).resolve().parents[1]
 ARM = tuple(f'joint{i}' for i in range(1, 7))
@@ -61,14 +59,6 @@ def leased_domain() -> Iterator[int]:
         lease.release()
 
 
-def ros_env(domain: int, **extra: str) -> dict[str, str]:
-    """Return this process's environment with DDS on loopback and ``domain``."""
-    env = os.environ.copy()
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1', **extra)
-    return env
-
-
 def module_command(module: str, *params: str, params_file: Path | None = None,
                    ros_args: Sequence[str] = ()) -> list[str]:
     """Return the command line of a node module with ``-p`` parameters."""
@@ -83,68 +73,6 @@ def module_command(module: str, *params: str, params_file: Path | None = None,
 def detector_command(*params: str, params_file: Path | None = None) -> list[str]:
     """Return the command line of the detector node with ``-p`` parameters."""
     return module_command(DETECTOR_MODULE, *params, params_file=params_file)
-
-
-class NodeProcess:
-    """A node run as a child process; stderr and stdout collected to temporary files.
-
-    Args:
-        cmd: the command line.
-        env: its environment (see :func:`ros_env`).
-        logs: directory for its output files.
-        name: a label for messages.
-    """
-
-    def __init__(self, cmd: list[str], env: dict[str, str], logs: Path, name: str) -> None:
-        self.cmd = cmd
-        self.env = env
-        self.name = name
-        self._logs = logs
-        self._runs = 0
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.start()
-
-    def start(self) -> None:
-        """Start (or start again) the process."""
-        self._runs += 1
-        self._out = self._logs / f'{self.name}-{self._runs}.log'
-        with open(self._out, 'wb') as out:
-            self.proc = subprocess.Popen(self.cmd, stdout=out, stderr=subprocess.STDOUT,
-                                         env=self.env)
-
-    @property
-    def pid(self) -> int:
-        """The process id of the current run."""
-        assert self.proc is not None
-        return self.proc.pid
-
-    def alive(self) -> bool:
-        """Whether the current run is still running."""
-        return self.proc is not None and self.proc.poll() is None
-
-    def output(self) -> str:
-        """Return what the current run printed so far."""
-        return self._out.read_text(encoding='utf-8', errors='replace')
-
-    def kill(self) -> None:
-        """Kill the process at once (SIGKILL), as a crash would end it."""
-        if self.alive():
-            assert self.proc is not None
-            self.proc.kill()
-            self.proc.wait(timeout=10)
-
-    def stop(self) -> int | None:
-        """Stop the process with SIGINT (SIGKILL after 10 s); return its exit code."""
-        if self.proc is None:
-            return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        return self.proc.returncode
 
 
 def values(status: Any) -> dict[str, str]:
@@ -409,8 +337,8 @@ class DetectorSession:
         self.domain = self._lease.domain_id
         self.env = ros_env(self.domain)
         self.context = open_context(self.domain)
-        self.process = NodeProcess(detector_command(*params, params_file=params_file),
-                                   self.env, logs, 'detector')
+        self.process = Child('detector', detector_command(*params, params_file=params_file),
+                             self.env, logs / 'detector.log')
         self.probe = Probe(self.context)
         self.stamps = StampClock()
         try:

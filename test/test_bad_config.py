@@ -459,7 +459,7 @@ def test_live_change_refused(session: DetectorSession, name: str, value: object,
     for word in words:
         assert word in result.reason, result.reason
     assert probe.get_parameter(name) == old
-    assert session.process.alive()
+    assert session.process.alive
 
 
 def test_unset_parameter_refused(session: DetectorSession) -> None:

@@ -131,7 +131,7 @@ def last_values(session: DetectorSession) -> dict[str, str]:
 def assert_detects(session: DetectorSession, core: DetectionPipeline) -> None:
     """After reset, quiet samples are quiet, a collision is flagged, and both match the core."""
     probe = session.probe
-    assert session.process.alive(), session.process.output()
+    assert session.process.alive, session.process.output()
     assert probe.reset().success
     quiet = make_stream(session, core, 5, seed=1)
     check_outputs(probe.send(quiet.msgs), expected_tau_n(core, quiet))
@@ -145,7 +145,7 @@ def assert_detects(session: DetectorSession, core: DetectionPipeline) -> None:
     check_outputs(probe.send(quiet.msgs), expected_tau_n(core, quiet))
     probe.wait_until(lambda: probe.collision[-1] is False, 'the collision cleared')
     probe.wait_level(OK)
-    assert session.process.alive()
+    assert session.process.alive
 
 
 def expect_invalid(session: DetectorSession, msgs: Sequence[JointState], text: str) -> None:
@@ -166,7 +166,7 @@ def expect_invalid(session: DetectorSession, msgs: Sequence[JointState], text: s
     probe.wait_until(lambda: len(probe.collision) > flags_before, 'the fail-safe collision')
     assert all(probe.collision[flags_before:])
     assert len(probe.tau_n) == tau_before  # nothing processed
-    assert session.process.alive()
+    assert session.process.alive
 
 
 # -- invalid messages ----------------------------------------------------------------------

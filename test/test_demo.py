@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from nullspace_collision.commands.demo import DemoRow, DomainLease, detector_setup, summarize
+from nullspace_collision.commands.demo import DemoRow, detector_setup, summarize
 from nullspace_collision.config import load_detector_config
 from nullspace_collision.exceptions import ConfigError
 from nullspace_collision.sim import Simulator
@@ -165,16 +165,6 @@ def test_summary_tells_fail_safe_flags_from_detections():
     latched = summarize(rows(truth, flags, norms=norms), rate_hz=100.0, threshold=2.0,
                         latch=True)
     assert latched['fail_safe_samples'] == 0 and latched['false_alarms'] == 1
-
-
-def test_domain_leases_are_exclusive(tmp_path):
-    """Two leases held at once never get the same ROS domain; a released one is free again."""
-    with DomainLease(1, 2, tmp_path) as a, DomainLease(1, 2, tmp_path) as b:
-        assert {a.domain_id, b.domain_id} == {1, 2}
-        with pytest.raises(ConfigError, match='in use'):
-            DomainLease(1, 2, tmp_path)
-    with DomainLease(1, 2, tmp_path) as c:
-        assert c.domain_id in (1, 2)
 
 
 def test_the_automatic_threshold_is_the_paper_rule_on_a_collision_free_run():

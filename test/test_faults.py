@@ -19,7 +19,6 @@ import pytest
 from ros_helpers import (
     ERROR,
     MOCK_MODULE,
-    NodeProcess,
     Probe,
     detector_command,
     leased_domain,
@@ -32,6 +31,7 @@ from nullspace_collision.commands.demo import detector_setup, write_ros_params
 from nullspace_collision.config import DetectorConfig, build_pipeline
 from nullspace_collision.core.detector import DetectionPipeline
 from nullspace_collision.nodes.conversions import JointStateReader, stamp_to_ns
+from nullspace_collision.supervisor import Child
 
 THRESHOLD = 30.0
 STALE_TIMEOUT = 0.3
@@ -42,8 +42,8 @@ STREAM_TIMEOUT = 30.0
 class Rig:
     """The running mock and detector, the probe, and the core pipeline for expected values."""
 
-    mock: NodeProcess
-    detector: NodeProcess
+    mock: Child
+    detector: Child
     probe: Probe
     core: DetectionPipeline
     reader: JointStateReader
@@ -70,7 +70,13 @@ class Rig:
         self.probe.wait_until(lambda: len(self.probe.inputs) > inputs_from,
                               'the first recorded input')
         start = min(stamp_to_ns(m.header.stamp) for m in self.probe.inputs[inputs_from:])
-        outputs = [m for m in self.probe.tau_n[first:] if stamp_to_ns(m.header.stamp) >= start]
+
+        def checkable() -> list:  # type: ignore[type-arg]
+            return [m for m in self.probe.tau_n[first:] if stamp_to_ns(m.header.stamp) >= start]
+
+        # The probe may see its first input before the detector's answer to it arrives.
+        self.probe.wait_until(lambda: bool(checkable()), 'an output of a recorded input')
+        outputs = checkable()
         stamps = [stamp_to_ns(m.header.stamp) for m in outputs]
         self.probe.wait_until(lambda: set(stamps) <= self.input_stamps(),
                               'the inputs of every output')
@@ -94,9 +100,10 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
     for domain in leased_domain():
         env = ros_env(domain)
         context = open_context(domain)
-        mock = NodeProcess(module_command(MOCK_MODULE, 'scenario:=free_motion'), env, logs,
-                           'mock')
-        detector = NodeProcess(detector_command(params_file=params), env, logs, 'detector')
+        mock = Child('mock', module_command(MOCK_MODULE, 'scenario:=free_motion'), env,
+                     Path(logs) / 'mock.log')
+        detector = Child('detector', detector_command(params_file=params), env,
+                         Path(logs) / 'detector.log')
         probe = Probe(context, publisher=False)
         core = build_pipeline(config)
         try:
@@ -115,9 +122,9 @@ def test_detector_restart_is_correct_at_once(rig: Rig) -> None:
     rig.wait_outputs(30, 0)
     rig.check_outputs(0)
     rig.detector.kill()
-    assert not rig.detector.alive()
+    assert not rig.detector.alive
     mark = len(probe.tau_n)
-    rig.detector.start()
+    rig.detector.restart()
     rig.wait_outputs(50, mark)
     stamps = rig.check_outputs(mark)
     # From the first message the new process received on, every input has its output.
@@ -128,7 +135,7 @@ def test_detector_restart_is_correct_at_once(rig: Rig) -> None:
     # Collision-free motion: once the input flows, the decisions are false.
     assert not np.any(np.linalg.norm(rig.expected(stamps), axis=-1) > THRESHOLD)
     probe.wait_until(lambda: probe.collision[-10:] == [False] * 10, 'quiet decisions')
-    assert rig.mock.alive() and rig.detector.alive()
+    assert rig.mock.alive and rig.detector.alive
 
 
 def test_mock_killed_goes_stale_and_recovers(rig: Rig) -> None:
@@ -143,10 +150,10 @@ def test_mock_killed_goes_stale_and_recovers(rig: Rig) -> None:
     probe.wait_until(lambda: len(probe.collision) >= flags + 3, 'fail-safe collisions')
     assert all(probe.collision[flags:])
     mark, inputs = len(probe.tau_n), len(probe.inputs)
-    rig.mock.start()
+    rig.mock.restart()
     rig.wait_outputs(30, mark)
     rig.check_outputs(mark, inputs)
     probe.wait_until(lambda: probe.collision[-10:] == [False] * 10, 'quiet decisions again')
     probe.wait_until(lambda: probe.last_level() != ERROR, 'the stale ERROR cleared',
                      STREAM_TIMEOUT)
-    assert rig.detector.alive()
+    assert rig.detector.alive

@@ -43,29 +43,26 @@ import collections
 from collections.abc import Iterator, Sequence
 import contextlib
 from dataclasses import dataclass, field
-import fcntl
 import json
 import math
 import os
 from pathlib import Path
-import random
 import signal
-import subprocess
 import sys
 import tempfile
 import time
-from typing import IO, Any, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 import yaml
 
 from ..config import DetectorConfig, load_detector_config, package_root
 from ..exceptions import ConfigError, InvalidValue
+from ..supervisor import Child, DomainLease, console_command, ros_environment
 
 __all__ = [
     'DemoRow',
     'DetectorSetup',
-    'DomainLease',
     'command',
     'detector_setup',
     'format_summary',
@@ -75,8 +72,6 @@ __all__ = [
     'write_ros_params',
 ]
 
-#: Lock files of the ROS domains in use (shared with the test suite's fixtures).
-LOCK_DIR = Path(tempfile.gettempdir()) / 'nullspace_collision_domains'
 #: Namespace of the mock (like xarm_ros2's ``hw_ns``).
 MOCK_NAMESPACE = '/xarm'
 JOINT_STATES = f'{MOCK_NAMESPACE}/joint_states'
@@ -85,7 +80,6 @@ DETECTOR = '/detector'
 #: Bounded waits [s].
 STARTUP_TIMEOUT = 60.0
 STALL_GRACE = 10.0
-STOP_WAITS = (5.0, 3.0, 2.0)
 #: Seed offset of the collision-free calibration run (never the demo run's own noise).
 CALIBRATION_SEED_OFFSET = 1000
 #: The paper's safety factor on the largest collision-free ``||tau_n||``.
@@ -95,55 +89,6 @@ RESOLVE_DELAY = 0.5
 #: A sample whose other half (detector or ground truth) is this much older than the newest
 #: is counted as lost [s].
 PRUNE_AFTER = 2.0
-
-
-# -- ROS domains ---------------------------------------------------------------------------------
-class DomainLease:
-    """A ``ROS_DOMAIN_ID`` held with an exclusive file lock, so that parallel runs never share.
-
-    The locks live in ``<tmp>/nullspace_collision_domains/<id>.lock``, the same files the test
-    suite's ``ros_domain`` fixture locks. The lock goes with the process, so a crashed run
-    leaves nothing held.
-
-    Args:
-        low, high: the range to pick from (inclusive).
-        lock_dir: where the lock files are (default :data:`LOCK_DIR`).
-
-    Attributes:
-        domain_id: the domain held.
-
-    Raises:
-        ConfigError: every domain of the range is in use.
-    """
-
-    def __init__(self, low: int = 1, high: int = 100, lock_dir: Path | None = None) -> None:
-        folder = LOCK_DIR if lock_dir is None else Path(lock_dir)
-        folder.mkdir(exist_ok=True)
-        ids = list(range(low, high + 1))
-        random.shuffle(ids)
-        for domain in ids:
-            handle = open(folder / f'{domain}.lock', 'w')
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                handle.close()
-                continue
-            self.domain_id = domain
-            self._handle: IO[str] | None = handle
-            return
-        raise ConfigError(f'ROS_DOMAIN_ID: every domain in {low}..{high} is in use')
-
-    def release(self) -> None:
-        """Give the domain back (idempotent)."""
-        if self._handle is not None:
-            self._handle.close()
-            self._handle = None
-
-    def __enter__(self) -> DomainLease:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
 
 
 # -- the detector's configuration -----------------------------------------------------------------
@@ -268,79 +213,6 @@ def write_ros_params(config: DetectorConfig, path: str | Path,
     out.write_text(yaml.safe_dump({node_name: {'ros__parameters': values}}, sort_keys=False),
                    encoding='utf-8')
     return out
-
-
-# -- children ------------------------------------------------------------------------------------
-def console_command(name: str, module: str) -> list[str]:
-    """Return the command of a console script: next to ``sys.executable``, else ``-m``."""
-    script = Path(sys.executable).parent / name
-    if script.is_file() and os.access(script, os.X_OK):
-        return [str(script)]
-    return [sys.executable, '-m', module]
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Ask Linux to SIGTERM this child when the demo dies (no orphans even on SIGKILL)."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL('libc.so.6', use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-class Child:
-    """A child process with its output in a log file.
-
-    Args:
-        name: a short name for messages.
-        argv: the command.
-        env: its environment.
-        log: the file its stdout and stderr go to.
-    """
-
-    def __init__(self, name: str, argv: Sequence[str], env: dict[str, str], log: Path) -> None:
-        self.name = name
-        self.argv = list(argv)
-        self.log = log
-        with open(log, 'wb') as out:
-            self.process = subprocess.Popen(
-                self.argv, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                stderr=subprocess.STDOUT, start_new_session=True,
-                preexec_fn=_die_with_parent if sys.platform.startswith('linux') else None)
-
-    @property
-    def alive(self) -> bool:
-        """Whether the process is still running."""
-        return self.process.poll() is None
-
-    def tail(self, lines: int = 5) -> str:
-        """Return the last lines of its output."""
-        try:
-            text = self.log.read_text(encoding='utf-8', errors='replace')
-        except OSError:
-            return ''
-        return '\n'.join(text.strip().splitlines()[-lines:])
-
-    def stop(self, waits: Sequence[float] = STOP_WAITS) -> int:
-        """Stop it: SIGINT, then SIGTERM, then SIGKILL, each followed by a bounded wait.
-
-        Returns:
-            The exit code (negative: the signal that ended it).
-        """
-        for sig, wait in zip((signal.SIGINT, signal.SIGTERM, signal.SIGKILL), waits,
-                             strict=True):
-            if not self.alive:
-                break
-            with contextlib.suppress(ProcessLookupError):
-                self.process.send_signal(sig)
-            try:
-                self.process.wait(timeout=wait)
-            except subprocess.TimeoutExpired:
-                continue
-        code = self.process.poll()
-        return -9 if code is None else code
 
 
 # -- rows and the summary -------------------------------------------------------------------------
@@ -796,10 +668,7 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
     cfg = setup.config
     with DomainLease() as lease, _work_dir(log_dir) as tmp:
         domain = lease.domain_id
-        env = dict(os.environ)
-        env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                    'PYTHONUNBUFFERED': '1'})
-        env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+        env = ros_environment(domain)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ.setdefault('RMW_IMPLEMENTATION', env['RMW_IMPLEMENTATION'])
         params_file = write_ros_params(cfg, Path(tmp) / 'detector.yaml')
