@@ -39,8 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .core.compensation import VelocityEstimator
-from .core.detector import BatchResult, DetectionPipeline
+from .core.detector import PAPER_SAFETY_FACTOR, BatchResult, DetectionPipeline
 from .core.model import RobotModel
+from .core.runs import true_runs
 from .exceptions import BagFormatError, InvalidValue
 
 __all__ = [
@@ -52,7 +53,6 @@ __all__ = [
     'GroundTruth',
     'Recording',
     'analyze',
-    'intervals',
     'read_recording',
     'run_engine',
 ]
@@ -366,14 +366,6 @@ def run_engine(pipeline: DetectionPipeline, recording: Recording, *,
 
 
 # -- findings ----------------------------------------------------------------------------------
-def intervals(mask: Any) -> IntArray:
-    """Return the runs of True in a 1-D mask as rows ``[start, stop)`` (k, 2) of indices."""
-    values = np.asarray(mask, dtype=bool).reshape(-1)
-    padded = np.concatenate([[False], values, [False]]).astype(np.int8)
-    edges = np.flatnonzero(np.diff(padded))
-    return np.asarray(edges.reshape(-1, 2), dtype=np.int64)
-
-
 @dataclass(frozen=True)
 class Event:
     """A run of samples the detector flagged as a collision.
@@ -496,7 +488,7 @@ class Analysis:
 
 
 def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int = 1,
-            factor: float = 1.2) -> Analysis:
+            factor: float = PAPER_SAFETY_FACTOR) -> Analysis:
     """Return the findings of the batch engine's ``result`` over ``recording``.
 
     Args:
@@ -525,14 +517,14 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
     norm = np.asarray(result.norm, dtype=float)
     grace = max(int(debounce_samples) - 1, 0)
     manipulation = truth.manipulation
-    truth_runs = intervals(truth.collision) if truth.collision is not None else np.zeros(
+    truth_runs = true_runs(truth.collision) if truth.collision is not None else np.zeros(
         (0, 2), dtype=np.int64)
     near_collision = np.zeros(total, dtype=bool)
     for a, b in truth_runs:
         near_collision[a:min(b + grace, total)] = True
 
     events = []
-    for a, b in intervals(flagged):
+    for a, b in true_runs(flagged):
         k = int(a + np.argmax(norm[a:b]))
         events.append(Event(
             start=int(a), stop=int(b), start_s=float(t[a]), end_s=float(t[b - 1]),

@@ -10,8 +10,6 @@ from __future__ import annotations
 from functools import cache
 from pathlib import Path
 
-from hypothesis import given, settings
-from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -19,7 +17,6 @@ from nullspace_collision.analysis import (
     GroundTruth,
     Recording,
     analyze,
-    intervals,
     read_recording,
     run_engine,
 )
@@ -32,6 +29,7 @@ from nullspace_collision.config import (
 )
 from nullspace_collision.core.detector import BatchResult
 from nullspace_collision.core.model import RobotModel
+from nullspace_collision.core.runs import true_runs
 from nullspace_collision.exceptions import BagFormatError, InvalidValue
 
 REPO = Path(__file__).resolve().parents[1]
@@ -77,7 +75,7 @@ def test_batch_engine_equals_the_live_detector(debounce: int, latch: bool) -> No
                                    rtol=0, atol=1e-9)
     decisions = np.array([s.collision for s in steps])
     assert np.array_equal(batch.collision, decisions)
-    assert len(intervals(decisions)) >= (1 if latch else 2)
+    assert len(true_runs(decisions)) >= (1 if latch else 2)
     if latch:
         assert decisions[-1] and not decisions[0]
 
@@ -223,19 +221,6 @@ def test_unusable_joint_states_raise_bag_format_error(tmp_path: Path, count: int
 
 
 # -- findings --------------------------------------------------------------------------------
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.booleans(), max_size=60))
-def test_intervals_reconstruct_the_mask(values: list[bool]) -> None:
-    """The runs [start, stop) cover exactly the True samples, in order, with gaps between."""
-    runs = intervals(values)
-    rebuilt = np.zeros(len(values), dtype=bool)
-    for a, b in runs:
-        assert a < b
-        rebuilt[a:b] = True
-    assert np.array_equal(rebuilt, np.asarray(values, dtype=bool))
-    assert np.all(runs[1:, 0] > runs[:-1, 1])
-
-
 def synthetic(norm: np.ndarray, flagged: np.ndarray, truth: GroundTruth) -> tuple[Recording,
                                                                                   BatchResult]:
     """Return a 100 Hz recording and a batch result with the given norms and decisions."""

@@ -46,7 +46,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from ..analysis import Analysis, Recording, analyze, intervals, read_recording, run_engine
+from ..analysis import Analysis, Recording, analyze, read_recording, run_engine
 from ..config import (
     DetectorConfig,
     build_model,
@@ -54,7 +54,8 @@ from ..config import (
     load_detector_config,
     package_root,
 )
-from ..core.detector import BatchResult
+from ..core.detector import PAPER_SAFETY_FACTOR, BatchResult
+from ..core.runs import true_runs
 
 __all__ = [
     'CALIBRATION_SCENARIO',
@@ -71,8 +72,6 @@ __all__ = [
 
 #: The collision-free run the default threshold is calibrated on (as the demo does).
 CALIBRATION_SCENARIO = 'paper_u_cycle'
-#: The paper's safety factor.
-PAPER_FACTOR = 1.2
 #: Plots draw at most this many points per line (a max envelope keeps every peak).
 PLOT_POINTS = 20_000
 #: Rows of the event and collision tables in the text report (``--json`` has them all).
@@ -165,8 +164,8 @@ def detector_setup(config: str | Path | None = None, params: str | Path | None =
         return DetectorSetup(cfg, source, f'from {path.name}')
     value, peak, samples, seed = _calibrated(cfg)
     cfg = cfg.with_changes({'threshold': value})
-    note = (f'{PAPER_FACTOR:g} x max ||tau_n|| {peak:.3f} N·m of a simulated collision-free '
-            f'run of {CALIBRATION_SCENARIO}, seed {seed}, {samples} samples')
+    note = (f'{PAPER_SAFETY_FACTOR:g} x max ||tau_n|| {peak:.3f} N·m of a simulated '
+            f'collision-free run of {CALIBRATION_SCENARIO}, seed {seed}, {samples} samples')
     return DetectorSetup(cfg, source, note)
 
 
@@ -224,7 +223,7 @@ def analyze_bag(bag: str | Path, setup: DetectorSetup, *, topic: str | None = No
     finally:
         bar.close()
     found = analyze(recording, result, debounce_samples=cfg.debounce_samples,
-                    factor=PAPER_FACTOR)
+                    factor=PAPER_SAFETY_FACTOR)
     return recording, result, found
 
 
@@ -394,10 +393,10 @@ def format_summary(summary: dict[str, Any]) -> str:
                      'cannot be judged')
     sug = summary['suggested_threshold']
     if sug is not None:
-        lines.append(f"suggested   threshold {sug['threshold_nm']:.3f} N·m = 1.2 x max "
-                     f"||tau_n|| {sug['max_norm_nm']:.3f} N·m over {sug['samples']} "
-                     f"collision-free samples (quantile rule: {sug['quantile_threshold_nm']:.3f} "
-                     f"N·m)")
+        lines.append(f"suggested   threshold {sug['threshold_nm']:.3f} N·m = "
+                     f"{PAPER_SAFETY_FACTOR:g} x max ||tau_n|| {sug['max_norm_nm']:.3f} N·m "
+                     f"over {sug['samples']} collision-free samples (quantile rule: "
+                     f"{sug['quantile_threshold_nm']:.3f} N·m)")
     if 'plot' in summary:
         lines.append(f"plot        {summary['plot']}")
     return '\n'.join(lines)
@@ -420,7 +419,7 @@ def _shade(ax: Any, t: np.ndarray, mask: np.ndarray | None, color: str, label: s
         return
     least = 0.002 * float(t[-1] - t[0])
     first = True
-    for a, b in intervals(mask):
+    for a, b in true_runs(mask):
         end = max(t[b] if b < t.size else t[-1], t[a] + least)
         ax.axvspan(t[a], end, color=color, alpha=0.22, lw=0, label=label if first else None)
         first = False

@@ -46,8 +46,9 @@ from numpy.typing import NDArray
 from ..compensation_file import identified_overrides
 from ..config import DetectorConfig, build_model, build_pipeline, load_detector_config
 from ..core.compensation import VelocityEstimator
-from ..core.detector import DetectionPipeline
+from ..core.detector import PAPER_SAFETY_FACTOR, DetectionPipeline
 from ..core.model import RobotModel
+from ..core.runs import true_runs
 from ..exceptions import BagFormatError, ConfigError, InvalidValue
 
 __all__ = [
@@ -80,7 +81,7 @@ class Calibration:
         max_time: when it occurred [s after the first sample].
         quantile: the quantile level [-] (0.999).
         quantile_norm: that quantile of ``||tau_n||`` [N·m].
-        factor: the safety factor [-] (1.2).
+        factor: the safety factor [-] (the paper's, :data:`PAPER_SAFETY_FACTOR`).
         paper_threshold: ``factor * max_norm`` [N·m].
         quantile_threshold: ``factor * quantile_norm`` [N·m].
         above_paper: samples above the paper threshold (0 by construction).
@@ -115,16 +116,9 @@ class Calibration:
         raise InvalidValue('rule', repr(rule), "'paper' or 'quantile'")
 
 
-def _longest_run(mask: NDArray[np.bool_]) -> int:
-    if not mask.any():
-        return 0
-    padded = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    edges = np.flatnonzero(np.diff(padded))
-    return int((edges[1::2] - edges[::2]).max())
-
-
-def calibration_from_norms(t: Any, norms: Any, *, factor: float = 1.2, quantile: float = 0.999,
-                           gain: Any | None = None, excluded: int = 0) -> Calibration:
+def calibration_from_norms(t: Any, norms: Any, *, factor: float = PAPER_SAFETY_FACTOR,
+                           quantile: float = 0.999, gain: Any | None = None,
+                           excluded: int = 0) -> Calibration:
     """Return both threshold rules for the norms ``||tau_n||`` of a collision-free run.
 
     Args:
@@ -151,13 +145,15 @@ def calibration_from_norms(t: Any, norms: Any, *, factor: float = 1.2, quantile:
     q_norm = float(np.quantile(values, quantile))
     paper, by_quantile = factor * peak, factor * q_norm
     above_q = values > by_quantile
+    runs = true_runs(above_q)
+    longest = int(np.max(runs[:, 1] - runs[:, 0], initial=0))
     return Calibration(
         samples=int(values.size), excluded=int(excluded),
         duration=float(times[-1] - times[0]) if times.size > 1 else 0.0,
         max_norm=peak, max_time=float(times[k] - times[0]), quantile=float(quantile),
         quantile_norm=q_norm, factor=float(factor), paper_threshold=paper,
         quantile_threshold=by_quantile, above_paper=int(np.count_nonzero(values > paper)),
-        above_quantile=int(np.count_nonzero(above_q)), longest_run_quantile=_longest_run(above_q),
+        above_quantile=int(np.count_nonzero(above_q)), longest_run_quantile=longest,
         mean_norm=float(values.mean()),
         max_gain=float(np.max(gain)) if gain is not None and np.size(gain) else math.nan)
 
@@ -209,7 +205,7 @@ def _config(params: str | None, config: str | None, write: str | None) -> Detect
     return cfg
 
 
-def calibrate(bag: str | Path, *, factor: float = 1.2, quantile: float = 0.999,
+def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999,
               params: str | None = None, config: str | None = None, topic: str | None = None,
               use_ground_truth: bool = True) -> tuple[Calibration, DetectorConfig]:
     """Compute both threshold rules over a collision-free bag.
@@ -443,8 +439,9 @@ def register(subparsers: Any) -> None:
             'file.'),
     )
     parser.add_argument('bag', metavar='BAG', help='collision-free rosbag2 recording')
-    parser.add_argument('--factor', type=float, default=1.2,
-                        help='safety factor on the statistic (default 1.2, the paper\'s)')
+    parser.add_argument('--factor', type=float, default=PAPER_SAFETY_FACTOR,
+                        help=f'safety factor on the statistic (default {PAPER_SAFETY_FACTOR:g}, '
+                             'the paper\'s)')
     parser.add_argument('--quantile', type=float, default=0.999,
                         help='quantile level of the quantile rule (default 0.999)')
     parser.add_argument('--params', metavar='FILE',

@@ -60,6 +60,8 @@ import numpy as np
 import yaml
 
 from ..config import DetectorConfig, load_detector_config, package_root
+from ..core.detector import PAPER_SAFETY_FACTOR
+from ..core.runs import true_runs
 from ..exceptions import ConfigError, InvalidValue
 
 __all__ = [
@@ -88,8 +90,6 @@ STALL_GRACE = 10.0
 STOP_WAITS = (5.0, 3.0, 2.0)
 #: Seed offset of the collision-free calibration run (never the demo run's own noise).
 CALIBRATION_SEED_OFFSET = 1000
-#: The paper's safety factor on the largest collision-free ``||tau_n||``.
-PAPER_FACTOR = 1.2
 #: Longest wait for the unstamped value that goes with a stamped message [s].
 RESOLVE_DELAY = 0.5
 #: A sample whose other half (detector or ground truth) is this much older than the newest
@@ -198,7 +198,7 @@ def calibrated_threshold(config: DetectorConfig, scenario: str, rate_hz: float |
     run = Simulator(scenario, seed=calibration_seed, rate_hz=rate_hz).run()
     free = ~run.collision
     batch = build_pipeline(config).process(run.q[free], run.dq[free], run.effort[free])
-    cal = calibration_from_norms(run.t[free], batch.norm, factor=PAPER_FACTOR,
+    cal = calibration_from_norms(run.t[free], batch.norm, factor=PAPER_SAFETY_FACTOR,
                                  gain=batch.gain, excluded=int(np.count_nonzero(~free)))
     return {'threshold': float(cal.paper_threshold), 'max_norm': float(cal.max_norm),
             'samples': cal.samples, 'excluded': cal.excluded, 'seed': calibration_seed}
@@ -248,7 +248,7 @@ def detector_setup(params: str | None = None, threshold: float | str | None = No
         return DetectorSetup(config, source, f'{config.threshold:g} N·m (from {path.name})')
     cal = calibrated_threshold(config, scenario, rate_hz, seed)
     config = config.with_changes({'threshold': cal['threshold']})
-    note = (f'{cal["threshold"]:.3f} N·m = {PAPER_FACTOR:g} x max ||tau_n|| '
+    note = (f'{cal["threshold"]:.3f} N·m = {PAPER_SAFETY_FACTOR:g} x max ||tau_n|| '
             f'{cal["max_norm"]:.3f} N·m of a simulated collision-free run of {scenario} '
             f'(seed {cal["seed"]}, {cal["samples"]} samples)')
     return DetectorSetup(config, source, note, cal)
@@ -367,13 +367,6 @@ class DemoRow:
     manipulation_force: float
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Return ``[start, stop)`` index pairs of the True runs of ``mask``."""
-    padded = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    edges = np.flatnonzero(np.diff(padded))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
-
-
 def summarize(rows: Sequence[DemoRow], *, rate_hz: float, threshold: float,
               debounce_samples: int = 1, latch: bool = False,
               expected: int | None = None) -> dict[str, Any]:
@@ -425,7 +418,7 @@ def summarize(rows: Sequence[DemoRow], *, rate_hz: float, threshold: float,
     margin_ns = round(debounce_samples * period * 1e9)
     covered = np.zeros(len(rows), dtype=bool)
     collisions = []
-    for a, b in _runs(truth):
+    for a, b in true_runs(truth):
         end_ns = stamp[b - 1] + margin_ns
         window = (stamp >= stamp[a]) & (stamp <= end_ns)
         covered |= window
@@ -442,14 +435,14 @@ def summarize(rows: Sequence[DemoRow], *, rate_hz: float, threshold: float,
             entry['delay_ms'] = round(delay * 1e3, 1)
             entry['delay_samples'] = int(round(delay / period))
         collisions.append(entry)
-    alarms = [(a, b) for a, b in _runs(flag) if not covered[a:b].any()]
+    alarms = [(a, b) for a, b in true_runs(flag) if not covered[a:b].any()]
     false_alarms = [{
         'onset_s': round(float(t[a]), 3), 'command': int(command[a]), 'samples': int(b - a),
         'peak_norm': round(float(norm[a:b].max()), 4),
         'manipulation': bool(np.any(manip[a:b] > 0.0)),
     } for a, b in alarms]
     manipulations = []
-    for a, b in _runs((manip > 0.0) & ~truth):
+    for a, b in true_runs((manip > 0.0) & ~truth):
         manipulations.append({
             'onset_s': round(float(t[a]), 3), 'end_s': round(float(t[b - 1]), 3),
             'command': int(command[a]), 'samples': int(b - a),

@@ -14,7 +14,13 @@ from .compensation import (
     VelocityEstimator,
     sigmoid_friction,
 )
-from .detector import BatchResult, CollisionDetector, DetectionPipeline, StepResult
+from .detector import (
+    PAPER_SAFETY_FACTOR,
+    BatchResult,
+    CollisionDetector,
+    DetectionPipeline,
+    StepResult,
+)
 from .kinematics import Kinematics
 from .model import RobotModel
 from .nullspace import (
@@ -25,8 +31,10 @@ from .nullspace import (
     null_space_torque,
 )
 from .planar import PlanarArm, blind_spot_force, paper_study
+from .runs import true_runs
 
 __all__ = [
+    'PAPER_SAFETY_FACTOR',
     'BatchResult',
     'CollisionDetector',
     'Conditioning',
@@ -50,4 +58,5 @@ __all__ = [
     'null_space_torque',
     'paper_study',
     'sigmoid_friction',
+    'true_runs',
 ]

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import DimensionMismatch, InvalidValue
+from .detector import PAPER_SAFETY_FACTOR
 from .model import RobotModel
 
 __all__ = [
@@ -40,12 +41,13 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def calibrate_joint_thresholds(residuals: ArrayLike, factor: float = 1.2) -> FloatArray:
+def calibrate_joint_thresholds(residuals: ArrayLike,
+                               factor: float = PAPER_SAFETY_FACTOR) -> FloatArray:
     """Return per-joint thresholds ``factor * max_t |r_i(t)|`` from a collision-free run.
 
     Args:
         residuals: residual torques [N·m], shape (N, n).
-        factor: safety factor (the paper uses 1.2 for its own threshold).
+        factor: safety factor (default: the one the paper uses for its own threshold).
 
     Raises:
         InvalidValue: ``factor`` not positive, or the residuals are empty or non-finite.

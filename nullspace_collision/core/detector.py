@@ -42,6 +42,7 @@ from .nullspace import NullSpaceProjector
 
 __all__ = [
     'DEFAULT_GAIN_LIMIT',
+    'PAPER_SAFETY_FACTOR',
     'BatchResult',
     'CollisionDetector',
     'DetectionPipeline',
@@ -58,6 +59,10 @@ TaskFrame = Literal['base', 'tool']
 #: Projector gain above which a sample is degraded (typical xArm 6 working postures, tool
 #: pointing down, have gains of 1.3 to 3 for one or two task directions).
 DEFAULT_GAIN_LIMIT = 5.0
+
+#: The paper's safety factor: ``sigma = 1.2 max ||tau_n||`` over a collision-free run
+#: (Okabe and Honda 2026, §4) [-].
+PAPER_SAFETY_FACTOR = 1.2
 
 #: Largest ``debounce_samples`` accepted (10 s at 1 kHz).
 MAX_DEBOUNCE = 10_000
@@ -122,8 +127,8 @@ class CollisionDetector:
     ``update`` over every sample.
 
     Args:
-        threshold: ``sigma`` [N·m], > 0 (the paper sets ``1.2 max ||tau_n||`` of a
-            collision-free run).
+        threshold: ``sigma`` [N·m], > 0 (the paper sets :data:`PAPER_SAFETY_FACTOR`
+            ``max ||tau_n||`` of a collision-free run).
         debounce_samples: ``k >= 1``; a collision is flagged once ``k`` consecutive samples
             are above the threshold (1: on the first one).
         latch: hold a flagged collision until :meth:`reset`.

@@ -48,6 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import DimensionMismatch, InvalidValue
 from .compensation import FrictionParameters, GravityBasis, IdentifiedGravity, sigmoid_friction
 from .model import GRAVITY, RobotModel
+from .runs import true_runs
 
 __all__ = [
     'FrictionFit',
@@ -241,13 +242,6 @@ def reversal_mask(t: ArrayLike, dq: ArrayLike, speed: float, margin: float) -> B
         after = np.abs(slow_t[np.clip(pos, 0, idx.size - 1)] - times)
         out[:, j] &= np.minimum(before, after) > margin
     return out
-
-
-def _runs(mask: BoolArray) -> list[tuple[int, int]]:
-    """Return the [start, stop) index ranges where ``mask`` is True."""
-    padded = np.concatenate([[False], mask, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
 def dynamic_torque(model: RobotModel, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> FloatArray:
@@ -579,7 +573,7 @@ def identify_friction(
     for name, j in zip(names, index, strict=True):
         use = active[:, j]
         seg = np.zeros(length, dtype=np.intp)
-        for number, (start, stop) in enumerate(_runs(use)):
+        for number, (start, stop) in enumerate(true_runs(use)):
             seg[start:stop] = number
         base = _offset_design(model, b, qa[use], int(j), offset, seg[use])
         fits.append(_fit_joint_friction(
