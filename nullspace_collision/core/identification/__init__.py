@@ -1,0 +1,68 @@
+# SPDX-License-Identifier: BSD-3-Clause
+r"""The paper's identification (Okabe and Honda 2026, §4): friction, torque constants, gravity.
+
+Everything here works on arrays of a recording (leading time axis, model joint order, SI
+units); reading bags and files is done elsewhere. The three steps, in the order that works
+when all three are unknown:
+
+1. **Friction** (:func:`identify_friction`), in current units, from per-joint sinusoids. The
+   paper subtracts the mean current as the gravity offset; that is exact only where gravity
+   does not change along the motion (joint 1), so the offset here is *per posture*: the rows of
+   the base gravity regressor :math:`Y_{b,i}(q)` with free coefficients (or, with
+   ``offset='mean'``, the paper's mean per motion segment). Then the paper's two steps: the
+   plateau :math:`S_i` by least squares on high-velocity samples, and :math:`\alpha_i` by
+   linear least squares on the logit of the normalised current,
+   :math:`\mathrm{logit}(i_f/S_i + 1/2) = \alpha_i \dot q_i`; finally both are refined
+   together (variable projection: for a given :math:`\alpha_i` everything else is linear).
+   It needs no torque constant and no gravity parameters.
+2. **Torque constants** (:func:`identify_torque_constants`) from static postures with known
+   payloads: the torque a payload of mass :math:`m` at :math:`c` adds is
+   :math:`\Delta\tau = J_c^T [0, 0, m g_0]^T` (kinematics only), so
+   :math:`K_{\tau i} = \Delta\tau_i / \Delta i_i`, by least squares over postures with a
+   per-posture offset (the arm's own gravity and the static friction cancel). It needs neither
+   friction nor gravity parameters.
+3. **Gravity** base parameters (:func:`identify_gravity`) by linear least squares,
+   :math:`K_\tau (i - i_f(\dot q)) = Y_b(q)\theta_b`, from slow motion, excluding samples near a
+   velocity reversal. It needs the torque constants: in current units the rows of
+   :math:`Y_b\theta_b` are scaled by different unknown :math:`1/K_{\tau i}`, which a shared
+   :math:`\theta_b` cannot absorb, and a global scale of :math:`K_\tau` and :math:`\theta_b`
+   together is not observable from gravity at all. The paper's order (gravity before torque
+   constants) therefore needs nominal constants and a second pass; this order needs none.
+
+Each fit reports estimates with standard errors, the condition number of its regression
+(columns scaled to unit norm), R² and the RMS residual. Data that cannot determine the
+parameters (a joint that never moves, too few postures, a payload that loads no joint) raises
+:class:`~nullspace_collision.exceptions.InvalidValue` saying what motion is missing.
+"""
+
+from __future__ import annotations
+
+from .friction import FrictionFit, JointFrictionFit, identify_friction
+from .gravity import GravityFit, identify_gravity
+from .regression import MAX_CONDITION, Regression, finite_or_none
+from .signals import active_motion, dynamic_torque, reversal_mask, smoothed_derivative
+from .torque_constants import (
+    TorqueConstantFit,
+    identify_torque_constants,
+    payload_torque,
+    posture_labels,
+)
+
+__all__ = [
+    'MAX_CONDITION',
+    'FrictionFit',
+    'GravityFit',
+    'JointFrictionFit',
+    'Regression',
+    'TorqueConstantFit',
+    'active_motion',
+    'dynamic_torque',
+    'finite_or_none',
+    'identify_friction',
+    'identify_gravity',
+    'identify_torque_constants',
+    'payload_torque',
+    'posture_labels',
+    'reversal_mask',
+    'smoothed_derivative',
+]
