@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,12 +15,13 @@ from ...exceptions import InvalidValue
 from ..compensation import FrictionParameters, GravityBasis
 from ..model import RobotModel
 from ..runs import true_runs
-from .regression import MAX_CONDITION, Regression, least_squares, r_squared
-from .signals import active_motion, check_series, check_times, dynamic_torque, smoothed_derivative
+from .regression import MAX_CONDITION, Regression, finite_or_none, least_squares, r_squared
+from .signals import active_motion, check_recording, dynamic_torque, smoothed_derivative
 
 __all__ = ['FrictionFit', 'JointFrictionFit', 'OffsetModel', 'identify_friction']
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
 OffsetModel = Literal['model', 'mean']
 
@@ -65,10 +66,12 @@ class FrictionFit:
     Attributes:
         joint_names: model joint order.
         joints: one :class:`JointFrictionFit` per identified joint.
+        offset: the gravity offset model of the fit (``'model'`` or ``'mean'``).
     """
 
     joint_names: tuple[str, ...]
     joints: tuple[JointFrictionFit, ...]
+    offset: OffsetModel = 'model'
 
     def _values(self, attr: str) -> FloatArray:
         out = np.zeros(len(self.joint_names))
@@ -96,6 +99,27 @@ class FrictionFit:
         k = np.asarray(torque_constants, dtype=float)
         n = len(self.joint_names)
         return FrictionParameters.create(n, self.s, self.alpha, self.viscous_current * k)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the fit's quality, JSON-ready: the ``statistics`` of a parameters file.
+
+        Returns:
+            ``offset``, then per identified joint (in :attr:`joints` order, NaN as None):
+            ``s_std`` [A], ``alpha_std`` [s/rad], the paper's steps ``s_plateau`` [A] and
+            ``alpha_logit`` [s/rad], the friction's ``r2`` [-], ``rms_A`` [A] and the
+            ``condition_number`` [-] of the final regression.
+        """
+        fits = self.joints
+        return {
+            'offset': self.offset,
+            's_std': finite_or_none([f.s_std for f in fits]),
+            'alpha_std': finite_or_none([f.alpha_std for f in fits]),
+            's_plateau': finite_or_none([f.s_plateau for f in fits]),
+            'alpha_logit': finite_or_none([f.alpha_logit for f in fits]),
+            'r2': finite_or_none([f.friction_r2 for f in fits]),
+            'rms_A': finite_or_none([f.regression.rms for f in fits]),
+            'condition_number': finite_or_none([f.regression.condition_number for f in fits]),
+        }
 
 
 def _offset_design(model: RobotModel, basis: GravityBasis, q: FloatArray, joint: int,
@@ -153,16 +177,13 @@ def _logit_alpha(u: FloatArray, dq: FloatArray, iterations: int = 8) -> float:
     return alpha
 
 
-def _fit_joint_friction(
-    name: str, y: FloatArray, dq: FloatArray, ddq: FloatArray, base: FloatArray,
-    *, viscous: bool, plateau: float, alpha_bounds: tuple[float, float],
-) -> JointFrictionFit:
-    """Fit ``y = base a + S phi(dq; alpha) + b dq + c ddq`` for one joint [A]."""
-    notes: list[str] = []
-    extra = [ddq] + ([dq] if viscous else [])
-    vmax = float(np.abs(dq).max())
-    # Paper step 1: S from the high-velocity plateau, where phi = sign(dq)/2.
-    high = np.abs(dq) >= plateau * vmax
+def _plateau_step(name: str, y: FloatArray, dq: FloatArray, base: FloatArray,
+                  extra: list[FloatArray], high: BoolArray) -> tuple[float, FloatArray]:
+    """Return the paper's step 1: ``S`` on the high-velocity plateau, where phi = sign(dq)/2.
+
+    Returns:
+        ``S`` [A] and all coefficients of that fit (offsets, ``S``, then ``extra``'s).
+    """
     design = np.column_stack([base[high], 0.5 * np.sign(dq[high]), *(e[high] for e in extra)])
     coef, _, _ = least_squares(design, y[high])
     s_plateau = float(coef[base.shape[1]])
@@ -171,17 +192,18 @@ def _fit_joint_friction(
                f'{s_plateau:.3g} A)')
         raise InvalidValue(f'friction bag: {name}', msg,
                            'a sinusoid on the joint whose current shows friction')
-    # Paper step 2: alpha from the logit of the normalised current, linear in dq.
-    full = np.column_stack([base, *extra])
-    other = np.concatenate([coef[:base.shape[1]], coef[base.shape[1] + 1:]])
-    alpha_logit = _logit_alpha((y - full @ other) / s_plateau + 0.5, dq)
-    if not math.isfinite(alpha_logit):
-        notes.append('too few samples in the velocity transition for the logit step')
-    lo, hi = alpha_bounds
+    return s_plateau, coef
 
-    # Refinement: for fixed alpha the rest is linear (variable projection), so the residual
-    # is a function of alpha alone: a log grid over the whole search range (the logit step
-    # is too noise-sensitive to centre it), then a golden-section search around the best.
+
+def _search_alpha(y: FloatArray, dq: FloatArray, full: FloatArray,
+                  alpha_bounds: tuple[float, float]) -> tuple[float, bool]:
+    """Return the ``alpha`` of least residual and whether the grid's best was at its end.
+
+    For fixed alpha the rest is linear (variable projection), so the residual is a function of
+    alpha alone: a log grid over the whole search range (the logit step is too noise-sensitive
+    to centre it), then a golden-section search around the best.
+    """
+    lo, hi = alpha_bounds
     qf, rf = np.linalg.qr(full)
     qf = qf[:, np.abs(np.diag(rf)) > 1e-10 * np.abs(np.diag(rf)).max()]
     y_perp = y - qf @ (qf.T @ y)
@@ -209,8 +231,42 @@ def _fit_joint_friction(
             a_lo, x1, f1 = x1, x2, f2
             x2 = a_lo + ratio * (a_hi - a_lo)
             f2 = rss(x2)
-    alpha = math.exp(0.5 * (a_lo + a_hi))
-    if best in (0, grid.size - 1) and (alpha <= lo * 1.01 or alpha >= hi * 0.99):
+    return math.exp(0.5 * (a_lo + a_hi)), best in (0, grid.size - 1)
+
+
+def _check_joint_fit(name: str, alpha: float, vmax: float, cond: float) -> None:
+    """Refuse a fit whose motion never reaches the plateau or whose regression is ill-posed."""
+    if math.tanh(0.5 * alpha * vmax) < 0.95:
+        msg = (f'alpha*max|dq| = {alpha * vmax:.2f} (< 3.7): the motion never reaches the '
+               f'friction plateau')
+        raise InvalidValue(f'friction bag: {name}', msg,
+                           f'a faster sinusoid on {name}, reaching at least '
+                           f'{3.7 / alpha:.3g} rad/s')
+    if cond > MAX_CONDITION:
+        msg = f'condition number {cond:.3g} of the friction regression'
+        raise InvalidValue(f'friction bag: {name}', msg,
+                           f'below {MAX_CONDITION:g}: a sinusoid on {name} with both '
+                           'directions and a plateau')
+
+
+def _fit_joint_friction(
+    name: str, y: FloatArray, dq: FloatArray, ddq: FloatArray, base: FloatArray,
+    *, viscous: bool, plateau: float, alpha_bounds: tuple[float, float],
+) -> JointFrictionFit:
+    """Fit ``y = base a + S phi(dq; alpha) + b dq + c ddq`` for one joint [A]."""
+    notes: list[str] = []
+    extra = [ddq] + ([dq] if viscous else [])
+    vmax = float(np.abs(dq).max())
+    s_plateau, coef = _plateau_step(name, y, dq, base, extra, np.abs(dq) >= plateau * vmax)
+    # Paper step 2: alpha from the logit of the normalised current, linear in dq.
+    full = np.column_stack([base, *extra])
+    other = np.concatenate([coef[:base.shape[1]], coef[base.shape[1] + 1:]])
+    alpha_logit = _logit_alpha((y - full @ other) / s_plateau + 0.5, dq)
+    if not math.isfinite(alpha_logit):
+        notes.append('too few samples in the velocity transition for the logit step')
+    lo, hi = alpha_bounds
+    alpha, grid_end = _search_alpha(y, dq, full, alpha_bounds)
+    if grid_end and (alpha <= lo * 1.01 or alpha >= hi * 0.99):
         notes.append(f'alpha at the search bound ({alpha:.4g} s/rad): the transition is not '
                      'resolved by the data')
     d = np.column_stack([full, _phi(dq, alpha)])
@@ -230,22 +286,43 @@ def _fit_joint_friction(
         names=tuple(names), value=np.concatenate([c, [alpha]]), std_error=std, unit='mixed',
         condition_number=cond, r2=r_squared(y, resid), rms=float(np.sqrt(np.mean(resid ** 2))),
         residual_unit='A', samples=int(y.size))
-    if math.tanh(0.5 * alpha * vmax) < 0.95:
-        msg = (f'alpha*max|dq| = {alpha * vmax:.2f} (< 3.7): the motion never reaches the '
-               f'friction plateau')
-        raise InvalidValue(f'friction bag: {name}', msg,
-                           f'a faster sinusoid on {name}, reaching at least '
-                           f'{3.7 / alpha:.3g} rad/s')
-    if cond > MAX_CONDITION:
-        msg = f'condition number {cond:.3g} of the friction regression'
-        raise InvalidValue(f'friction bag: {name}', msg,
-                           f'below {MAX_CONDITION:g}: a sinusoid on {name} with both '
-                           'directions and a plateau')
+    _check_joint_fit(name, alpha, vmax, cond)
     return JointFrictionFit(
         joint=name, s=s, alpha=alpha, viscous=visc, s_std=float(std[-2]),
         alpha_std=float(std[-1]), viscous_std=visc_std, s_plateau=s_plateau,
         alpha_logit=alpha_logit, regression=reg, friction_r2=r_squared(fric, resid),
         max_speed=vmax, notes=tuple(notes))
+
+
+def _moving_joints(model: RobotModel, names: list[str], va: FloatArray, active: BoolArray,
+                   min_speed: float) -> None:
+    """Refuse data in which a joint to identify moves on fewer than 50 samples."""
+    index = model.joint_index(names)
+    missing = [names[m] for m, j in enumerate(index) if np.count_nonzero(active[:, j]) < 50]
+    if missing:
+        speeds = ', '.join(f'{model.joint_names[j]} {np.abs(va[:, j]).max():.3g} rad/s'
+                           for j in model.joint_index(missing))
+        raise InvalidValue('friction bag', f'fastest |dq|: {speeds}',
+                           f'a sinusoidal motion of {", ".join(missing)} reaching at least '
+                           f'{min_speed:g} rad/s (each joint in turn, the others still)')
+
+
+def _friction_current(model: RobotModel, qa: FloatArray, va: FloatArray, ia: FloatArray,
+                      acc: FloatArray, torque_constants: ArrayLike | None) -> FloatArray:
+    """Return the currents less the model's inertial and Coriolis part (with ``K_tau``) [A]."""
+    y_all = ia.copy()
+    if torque_constants is not None:
+        k_tau = np.asarray(torque_constants, dtype=float)
+        y_all = y_all - dynamic_torque(model, qa, va, acc) / k_tau
+    return y_all
+
+
+def _segments(use: BoolArray) -> IntArray:
+    """Return, per sample, the number of the run of ``use`` it belongs to (0 outside)."""
+    seg = np.zeros(use.size, dtype=np.intp)
+    for number, (start, stop) in enumerate(true_runs(use)):
+        seg[start:stop] = number
+    return seg
 
 
 def identify_friction(
@@ -309,39 +386,22 @@ def identify_friction(
             ill-conditioned (the message says which joint and what motion is missing).
     """
     n = model.n
-    qa = check_series('q', q, n)
-    length = qa.shape[0]
-    va = check_series('dq', dq, n, length)
-    ia = check_series('current', current, n, length)
-    times = check_times(t, length)
+    times, qa, va, ia = check_recording(n, t, q, dq, current)
     if offset not in ('model', 'mean'):
         raise InvalidValue('offset', repr(offset), "'model' or 'mean'")
     if not 0.0 < plateau < 1.0:
         raise InvalidValue('plateau', plateau, 'a fraction in (0, 1)')
     names = list(model.joint_names if joints is None else joints)
-    index = model.joint_index(names)
     b = GravityBasis.from_model(model) if basis is None else basis
     acc = smoothed_derivative(times, va, acceleration_window)
-    y_all = ia.copy()
-    if torque_constants is not None:
-        k_tau = np.asarray(torque_constants, dtype=float)
-        y_all = y_all - dynamic_torque(model, qa, va, acc) / k_tau
+    y_all = _friction_current(model, qa, va, ia, acc, torque_constants)
     active = active_motion(times, va, min_speed, active_window)
-    missing = [names[m] for m, j in enumerate(index) if np.count_nonzero(active[:, j]) < 50]
-    if missing:
-        speeds = ', '.join(f'{model.joint_names[j]} {np.abs(va[:, j]).max():.3g} rad/s'
-                           for j in model.joint_index(missing))
-        raise InvalidValue('friction bag', f'fastest |dq|: {speeds}',
-                           f'a sinusoidal motion of {", ".join(missing)} reaching at least '
-                           f'{min_speed:g} rad/s (each joint in turn, the others still)')
+    _moving_joints(model, names, va, active, min_speed)
     fits = []
-    for name, j in zip(names, index, strict=True):
+    for name, j in zip(names, model.joint_index(names), strict=True):
         use = active[:, j]
-        seg = np.zeros(length, dtype=np.intp)
-        for number, (start, stop) in enumerate(true_runs(use)):
-            seg[start:stop] = number
-        base = _offset_design(model, b, qa[use], int(j), offset, seg[use])
+        base = _offset_design(model, b, qa[use], int(j), offset, _segments(use)[use])
         fits.append(_fit_joint_friction(
             name, y_all[use, j], va[use, j], acc[use, j], base, viscous=viscous,
             plateau=plateau, alpha_bounds=alpha_bounds))
-    return FrictionFit(joint_names=model.joint_names, joints=tuple(fits))
+    return FrictionFit(joint_names=model.joint_names, joints=tuple(fits), offset=offset)

@@ -11,6 +11,7 @@ from ..model import RobotModel
 
 __all__ = [
     'active_motion',
+    'check_recording',
     'check_series',
     'check_times',
     'dynamic_torque',
@@ -51,6 +52,21 @@ def check_times(t: ArrayLike, length: int) -> FloatArray:
     if length > 1 and not np.all(np.diff(arr) > 0.0):
         raise InvalidValue('t', 'non-increasing time stamps', 'strictly increasing times [s]')
     return arr
+
+
+def check_recording(n: int, t: ArrayLike, q: ArrayLike, dq: ArrayLike,
+                    current: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Return a recording's times (T,) [s], positions, velocities and currents (T, n), checked.
+
+    Raises:
+        DimensionMismatch: shapes do not agree.
+        InvalidValue: a non-finite value, or times that do not increase.
+    """
+    qa = check_series('q', q, n)
+    length = qa.shape[0]
+    va = check_series('dq', dq, n, length)
+    ia = check_series('current', current, n, length)
+    return check_times(t, length), qa, va, ia
 
 
 def smoothed_derivative(t: ArrayLike, x: ArrayLike, window: float = 0.05) -> FloatArray:

@@ -6,14 +6,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...exceptions import DimensionMismatch, InvalidValue
 from ..model import GRAVITY, RobotModel
-from .regression import Regression, least_squares, r_squared
-from .signals import check_series, check_times
+from .regression import Regression, finite_or_none, least_squares, r_squared
+from .signals import check_recording
 
 __all__ = ['TorqueConstantFit', 'identify_torque_constants', 'payload_torque', 'posture_labels']
 
@@ -104,6 +105,23 @@ class TorqueConstantFit:
     postures: int
     notes: tuple[str, ...] = ()
 
+    def to_dict(self) -> dict[str, Any]:
+        """Return the fit's quality, JSON-ready: the ``statistics`` of a parameters file.
+
+        Returns:
+            Per joint in model order (NaN, for a joint kept at the prior, as None): ``std``
+            [N·m/A], ``excitation_Nm`` [N·m], the ``condition_number`` [-] of its regression;
+            and the number of ``postures``.
+        """
+        conds = [self.regressions[name].condition_number if name in self.regressions
+                 else math.nan for name in self.joint_names]
+        return {
+            'std': finite_or_none(self.std_error),
+            'excitation_Nm': finite_or_none(self.excitation),
+            'condition_number': finite_or_none(conds),
+            'postures': self.postures,
+        }
+
 
 def identify_torque_constants(
     model: RobotModel,
@@ -159,11 +177,19 @@ def identify_torque_constants(
             no prior (the message says what to hang where).
     """
     n = model.n
-    qa = check_series('q', q, n)
-    length = qa.shape[0]
-    va = check_series('dq', dq, n, length)
-    ia = check_series('current', current, n, length)
-    times = check_times(t, length)
+    times, qa, va, ia = check_recording(n, t, q, dq, current)
+    masses, coms = _payload_series(mass, com, times.size)
+    prior_k = None if prior is None else np.asarray(prior, dtype=float).reshape(n)
+    keep_idx = set(model.joint_index(list(keep)).tolist())
+    use, key = _static_samples(times, va, masses, coms, static_speed, settle)
+    data = _Postures.build(model, qa[use], ia[use], masses[use], coms[use], key[use], frame,
+                           posture_tolerance)
+    return _fit_constants(model, data, prior_k, keep_idx, min_excitation, max_relative_error)
+
+
+def _payload_series(mass: ArrayLike, com: ArrayLike,
+                    length: int) -> tuple[FloatArray, FloatArray]:
+    """Return the payload mass (T,) [kg] and centre of mass (T, 3) [m] per sample, checked."""
     masses = np.asarray(mass, dtype=float).reshape(-1)
     if masses.shape != (length,):
         raise DimensionMismatch('mass', f'({length},)', masses.shape)
@@ -171,9 +197,18 @@ def identify_torque_constants(
     known = np.isfinite(masses)
     if np.any(masses[known] < 0.0):
         raise InvalidValue('mass', float(masses[known].min()), 'payload masses >= 0 [kg]')
-    prior_k = None if prior is None else np.asarray(prior, dtype=float).reshape(n)
-    keep_idx = set(model.joint_index(list(keep)).tolist())
-    # Static samples away from motion and from payload changes.
+    return masses, coms
+
+
+def _static_samples(times: FloatArray, va: FloatArray, masses: FloatArray, coms: FloatArray,
+                    static_speed: float, settle: float) -> tuple[BoolArray, FloatArray]:
+    """Return the static samples away from motion and payload changes, and the payload key.
+
+    Returns:
+        The samples to use, (T,) bool, and per sample ``[mass (-1 if unknown), com]``, (T, 4).
+    """
+    length = times.size
+    known = np.isfinite(masses)
     static = np.all(np.abs(va) < static_speed, axis=1) & known
     change = np.zeros(length, dtype=bool)
     key = np.column_stack([np.where(known, masses, -1.0), coms])
@@ -185,42 +220,93 @@ def identify_torque_constants(
         raise InvalidValue('torque-constant bag', f'{np.count_nonzero(use)} static samples',
                            'static postures held for longer than the settling time '
                            f'({settle:g} s) with known payloads')
-    tau_p = payload_torque(model, qa[use], masses[use], coms[use], frame)
-    labels = posture_labels(qa[use], posture_tolerance)
-    # Keep postures seen with at least two different payloads.
-    good = np.zeros(labels.size, dtype=bool)
-    for p in np.unique(labels):
-        rows = labels == p
-        if np.unique(key[use][rows], axis=0).shape[0] >= 2:
-            good |= rows
-    postures = int(np.unique(labels[good]).size)
-    if postures == 0:
-        raise InvalidValue('torque-constant bag', 'every posture has a single payload',
-                           'each posture held with at least two different payloads (e.g. '
-                           'none and a known mass)')
-    labels_g = np.unique(labels[good], return_inverse=True)[1].reshape(-1)
-    cur = ia[use][good]
-    tau_g = tau_p[good]
-    # Demean per posture: the offsets drop out of the slope.
-    counts = np.bincount(labels_g)
+    return use, key
 
-    def demean(x: FloatArray) -> FloatArray:
-        means = np.stack([np.bincount(labels_g, weights=x[:, j]) for j in range(n)], 1)
-        return x - (means / counts[:, None])[labels_g]
 
-    d_cur, d_tau = demean(cur), demean(tau_g)
-    excitation = np.sqrt(np.mean(d_tau ** 2, axis=0))
-    indicators = np.zeros((labels_g.size, postures))
-    indicators[np.arange(labels_g.size), labels_g] = 1.0
+@dataclass(frozen=True)
+class _Postures:
+    """The static samples of the postures seen with at least two payloads.
+
+    Attributes:
+        labels: posture of each sample, 0 .. count - 1, (m,).
+        count: number of postures.
+        current: motor currents [A], (m, n).
+        tau: payload torques [N·m], (m, n).
+        d_current, d_tau: the same less their posture means.
+        excitation: RMS payload torque change per joint [N·m], (n,).
+        vertical: joints whose axis is vertical at every posture, (n,).
+    """
+
+    labels: IntArray
+    count: int
+    current: FloatArray
+    tau: FloatArray
+    d_current: FloatArray
+    d_tau: FloatArray
+    excitation: FloatArray
+    vertical: BoolArray
+
+    @classmethod
+    def build(cls, model: RobotModel, q: FloatArray, current: FloatArray, masses: FloatArray,
+              coms: FloatArray, key: FloatArray, frame: str, tolerance: float) -> _Postures:
+        """Group the static samples by posture and keep those with two payloads or more."""
+        tau_p = payload_torque(model, q, masses, coms, frame)
+        labels = posture_labels(q, tolerance)
+        good = np.zeros(labels.size, dtype=bool)
+        for p in np.unique(labels):
+            rows = labels == p
+            if np.unique(key[rows], axis=0).shape[0] >= 2:
+                good |= rows
+        count = int(np.unique(labels[good]).size)
+        if count == 0:
+            raise InvalidValue('torque-constant bag', 'every posture has a single payload',
+                               'each posture held with at least two different payloads (e.g. '
+                               'none and a known mass)')
+        labels_g = np.unique(labels[good], return_inverse=True)[1].reshape(-1)
+        cur, tau_g = current[good], tau_p[good]
+        # Demean per posture: the offsets drop out of the slope.
+        counts = np.bincount(labels_g)
+
+        def demean(x: FloatArray) -> FloatArray:
+            means = np.stack([np.bincount(labels_g, weights=x[:, j])
+                              for j in range(model.n)], 1)
+            return x - (means / counts[:, None])[labels_g]
+
+        d_tau = demean(tau_g)
+        # A joint whose axis is vertical at every posture is never loaded by gravity.
+        axes = model.jacobian(q[good][np.unique(labels_g, return_index=True)[1]])[:, 3:, :]
+        return cls(labels=labels_g, count=count, current=cur, tau=tau_g,
+                   d_current=demean(cur), d_tau=d_tau,
+                   excitation=np.sqrt(np.mean(d_tau ** 2, axis=0)),
+                   vertical=np.all(np.abs(axes[:, 2, :]) > 1.0 - 1e-9, axis=0))
+
+    def slope(self, name: str, j: int) -> Regression:
+        """Return the fit of ``1/K`` [A/(N·m)] of joint ``j``, with a free offset per posture."""
+        indicators = np.zeros((self.labels.size, self.count))
+        indicators[np.arange(self.labels.size), self.labels] = 1.0
+        design = np.column_stack([indicators, self.tau[:, j]])
+        coef, cov, cond = least_squares(design, self.current[:, j])
+        slope = float(coef[-1])
+        slope_std = float(np.sqrt(max(cov[-1, -1], 0.0)))
+        resid = self.d_current[:, j] - slope * self.d_tau[:, j]
+        return Regression(
+            names=(f'1/K_{name}',), value=np.array([slope]), std_error=np.array([slope_std]),
+            unit='A/(N·m)', condition_number=cond, r2=r_squared(self.d_current[:, j], resid),
+            rms=float(np.sqrt(np.mean(resid ** 2))), residual_unit='A', samples=int(resid.size))
+
+
+def _fit_constants(model: RobotModel, data: _Postures, prior_k: FloatArray | None,
+                   keep_idx: set[int], min_excitation: float,
+                   max_relative_error: float) -> TorqueConstantFit:
+    """Fit each joint's constant, keep the prior where asked or vertical, refuse the rest."""
+    n = model.n
+    excitation, vertical = data.excitation, data.vertical
     values = np.full(n, math.nan) if prior_k is None else prior_k.copy()
     std = np.full(n, math.nan)
     identified = np.zeros(n, dtype=bool)
     regressions: dict[str, Regression] = {}
     notes: list[str] = []
     refused: list[str] = []
-    # A joint whose axis is vertical at every posture is never loaded by gravity.
-    axes = model.jacobian(qa[use][good][np.unique(labels_g, return_index=True)[1]])[:, 3:, :]
-    vertical = np.all(np.abs(axes[:, 2, :]) > 1.0 - 1e-9, axis=0)
     for j, name in enumerate(model.joint_names):
         if j in keep_idx:
             notes.append(f'{name}: kept at the prior (asked)')
@@ -233,15 +319,8 @@ def identify_torque_constants(
             else:
                 refused.append(f'{name} ({why})')
             continue
-        design = np.column_stack([indicators, tau_g[:, j]])
-        coef, cov, cond = least_squares(design, cur[:, j])
-        slope = float(coef[-1])
-        slope_std = float(np.sqrt(max(cov[-1, -1], 0.0)))
-        resid = d_cur[:, j] - slope * d_tau[:, j]
-        regressions[name] = Regression(
-            names=(f'1/K_{name}',), value=np.array([slope]), std_error=np.array([slope_std]),
-            unit='A/(N·m)', condition_number=cond, r2=r_squared(d_cur[:, j], resid),
-            rms=float(np.sqrt(np.mean(resid ** 2))), residual_unit='A', samples=int(resid.size))
+        reg = regressions[name] = data.slope(name, j)
+        slope, slope_std = float(reg.value[0]), float(reg.std_error[0])
         if slope <= 0.0:
             refused.append(f'{name} (the current falls as the payload torque rises)')
             continue
@@ -264,4 +343,4 @@ def identify_torque_constants(
     return TorqueConstantFit(
         joint_names=model.joint_names, torque_constants=values, std_error=std,
         identified=identified, regressions=regressions, excitation=excitation,
-        postures=postures, notes=tuple(notes))
+        postures=data.count, notes=tuple(notes))
