@@ -9,6 +9,7 @@ acceptance criteria are about (run with ``-s`` to see them).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -308,6 +309,37 @@ def test_gravity_refuses_too_little_motion(model: RobotModel, truth: RobotModel)
     i = currents(truth, q, dq * 0.01, ddq)
     with pytest.raises(InvalidValue, match='slow motion'):
         identify_gravity(model, t, q, dq * 0.01, i, K_TRUE, None, reversal_speed=0.05)
+
+
+# -- what the fits report ----------------------------------------------------------------------
+def test_fit_statistics_are_json_ready_and_carry_the_fits_figures(
+        model: RobotModel, truth: RobotModel) -> None:
+    """Each fit's to_dict survives JSON and holds its own standard errors and fit quality."""
+    from nullspace_collision.core.compensation import FrictionParameters
+
+    q, dq, ddq, t = sines(range(6))
+    fric = identify_friction(model, t, q, dq, currents(truth, q, dq, ddq, noise=0.01, seed=2),
+                             torque_constants=K_TRUE, offset='mean')
+    tq, qq, dqq, iq, mass, com = static_payloads(
+        truth, [(0.0, (0, 0, 0)), (1.0, (0.06, 0, 0.05)), (2.0, (0, 0.06, 0.05))])
+    k_fit = identify_torque_constants(model, tq, qq, dqq, iq, mass, com, prior=K_NOMINAL)
+    q, dq, ddq, t = slow_motion(60.0)
+    g_fit = identify_gravity(model, t, q, dq, currents(truth, q, dq, ddq, noise=0.03, seed=4),
+                             K_TRUE, FrictionParameters.create(6, S_TRUE, ALPHA_TRUE, B_TRUE))
+    data = {key: json.loads(json.dumps(fit.to_dict()))
+            for key, fit in (('friction', fric), ('k', k_fit), ('gravity', g_fit))}
+    assert data['friction']['offset'] == 'mean'
+    assert data['friction']['alpha_std'] == [j.alpha_std for j in fric.joints]
+    assert data['friction']['rms_A'] == [j.regression.rms for j in fric.joints]
+    assert data['k']['std'][0] is None and data['k']['condition_number'][0] is None
+    assert data['k']['std'][1:] == k_fit.std_error[1:].tolist()
+    assert data['k']['postures'] == k_fit.postures > 0
+    assert data['gravity']['std'] == g_fit.regression.std_error.tolist()
+    assert data['gravity']['samples'] == g_fit.regression.samples
+    assert data['gravity']['excluded_near_reversal'] == g_fit.excluded
+    reg = json.loads(json.dumps(g_fit.regression.to_dict()))
+    assert reg['names'] == list(g_fit.regression.names)
+    assert reg['value'] == g_fit.parameters.tolist() and reg['unit'] == 'kg·m'
 
 
 # -- calibration maths -------------------------------------------------------------------------

@@ -48,6 +48,7 @@ from ..core.identification import (
     FrictionFit,
     GravityFit,
     TorqueConstantFit,
+    finite_or_none,
     identify_friction,
     identify_gravity,
     identify_torque_constants,
@@ -218,13 +219,6 @@ class IdentifyResult:
     notes: tuple[str, ...] = field(default=())
 
 
-def _nan_list(values: Any) -> list[float | None]:
-    out: list[float | None] = []
-    for v in np.asarray(values, dtype=float).reshape(-1):
-        out.append(None if not math.isfinite(float(v)) else float(v))
-    return out
-
-
 def identify(
     model: RobotModel,
     *,
@@ -261,16 +255,15 @@ def identify(
         ConfigError: torque-constant data without payloads.
         InvalidValue: data that cannot determine the parameters (says what is missing).
     """
-    if friction is None and torque_constants is None and gravity is None:
+    recordings = {'friction': friction, 'torque_constants': torque_constants,
+                  'gravity': gravity}
+    if all(rec is None for rec in recordings.values()):
         raise ConfigError('identify: nothing to do; give --friction, --torque-constants '
                           'and/or --gravity recordings')
-    n = model.n
     basis = GravityBasis.from_model(model)
-    notes: list[str] = []
-    for rec in (friction, torque_constants, gravity):
-        if rec is not None and rec.velocity_source == 'differentiated':
-            notes.append(f'{rec.name}: no velocities in the bag; differentiated the positions '
-                         f'(centred, {VELOCITY_WINDOW * 1e3:.0f} ms window)')
+    notes = [f'{rec.name}: no velocities in the bag; differentiated the positions (centred, '
+             f'{VELOCITY_WINDOW * 1e3:.0f} ms window)' for rec in recordings.values()
+             if rec is not None and rec.velocity_source == 'differentiated']
     # 1. friction (current units; needs nothing else)
     fric_fit = None
     if friction is not None:
@@ -279,30 +272,15 @@ def identify(
             torque_constants=prior.torque_constants, basis=basis,
             offset=offset)  # type: ignore[arg-type]
     # 2. torque constants (payload differences; need nothing else)
-    k_fit = None
-    constants = np.array(prior.torque_constants, dtype=float)
-    identified = np.zeros(n, dtype=bool)
-    if torque_constants is not None:
-        if not payloads:
-            raise ConfigError('--payloads: the torque-constant step needs the payload sidecar '
-                              '(which mass hung on the flange when)')
-        frames = {seg.frame for seg in payloads}
-        mass, com = payload_arrays(payloads, torque_constants.t)
-        k_fit = identify_torque_constants(
-            model, torque_constants.t, torque_constants.q, torque_constants.dq,
-            torque_constants.effort, mass, com, prior=prior.torque_constants, keep=keep,
-            frame=frames.pop())
-        constants = np.array(k_fit.torque_constants, dtype=float)
-        identified = np.array(k_fit.identified, dtype=bool)
+    k_fit = _torque_constant_step(model, torque_constants, payloads, prior, keep)
+    constants = np.array(prior.torque_constants if k_fit is None else k_fit.torque_constants,
+                         dtype=float)
+    if k_fit is not None:
         notes.extend(k_fit.notes)
     # friction in N·m·s/rad needs the final constants
-    if fric_fit is not None:
-        friction_params: FrictionParameters | None = fric_fit.parameters(constants)
-    else:
-        friction_params = prior.friction
+    friction_params = prior.friction if fric_fit is None else fric_fit.parameters(constants)
     # 3. gravity (needs torque constants and friction)
     g_fit = None
-    basis_out, theta_out = prior.gravity_basis, prior.gravity_parameters
     if gravity is not None:
         if friction_params is None:
             notes.append('gravity: no friction parameters (prior or identified): friction is '
@@ -310,66 +288,64 @@ def identify(
         g_fit = identify_gravity(model, gravity.t, gravity.q, gravity.dq, gravity.effort,
                                  constants, friction_params, basis=basis,
                                  reversal_speed=reversal_speed, margin=margin)
-        basis_out, theta_out = g_fit.basis, g_fit.parameters
-    statistics: dict[str, Any] = {}
-    if fric_fit is not None:
-        statistics['friction'] = {
-            'bag': friction.name if friction else '',
-            'offset': offset,
-            's_std': _nan_list([f.s_std for f in fric_fit.joints]),
-            'alpha_std': _nan_list([f.alpha_std for f in fric_fit.joints]),
-            's_plateau': _nan_list([f.s_plateau for f in fric_fit.joints]),
-            'alpha_logit': _nan_list([f.alpha_logit for f in fric_fit.joints]),
-            'r2': _nan_list([f.friction_r2 for f in fric_fit.joints]),
-            'rms_A': _nan_list([f.regression.rms for f in fric_fit.joints]),
-            'condition_number': _nan_list([f.regression.condition_number
-                                           for f in fric_fit.joints]),
-        }
-    if k_fit is not None:
-        statistics['torque_constants'] = {
-            'bag': torque_constants.name if torque_constants else '',
-            'std': _nan_list(k_fit.std_error),
-            'excitation_Nm': _nan_list(k_fit.excitation),
-            'condition_number': _nan_list([
-                k_fit.regressions[j].condition_number if j in k_fit.regressions else math.nan
-                for j in model.joint_names]),
-            'postures': k_fit.postures,
-        }
-    if g_fit is not None:
-        statistics['gravity'] = {
-            'bag': gravity.name if gravity else '',
-            'std': _nan_list(g_fit.regression.std_error),
-            'condition_number': float(g_fit.regression.condition_number),
-            'r2': float(g_fit.regression.r2),
-            'rms_Nm': float(g_fit.regression.rms),
-            'joint_rms_Nm': _nan_list(g_fit.joint_rms),
-            'postures': g_fit.postures,
-            'samples': g_fit.regression.samples,
-            'excluded_near_reversal': float(g_fit.excluded),
-        }
+    fits = (fric_fit, k_fit, g_fit)
+    statistics = {key: {'bag': rec.name, **fit.to_dict()}
+                  for (key, rec), fit in zip(recordings.items(), fits, strict=True)
+                  if rec is not None and fit is not None}
+    identified = np.zeros(model.n, dtype=bool) if k_fit is None else k_fit.identified
+    params = _parameters(model, constants, identified, friction_params, g_fit, prior,
+                         statistics, recordings, urdf_name)
+    return IdentifyResult(params, fric_fit, k_fit, g_fit, prior, tuple(notes))
+
+
+def _torque_constant_step(model: RobotModel, recording: Recording | None,
+                          payloads: Sequence[PayloadSegment] | None, prior: Prior,
+                          keep: Sequence[str]) -> TorqueConstantFit | None:
+    """Identify the torque constants from ``recording`` and its payloads, if it is given.
+
+    Raises:
+        ConfigError: a recording without payloads.
+    """
+    if recording is None:
+        return None
+    if not payloads:
+        raise ConfigError('--payloads: the torque-constant step needs the payload sidecar '
+                          '(which mass hung on the flange when)')
+    frames = {seg.frame for seg in payloads}
+    mass, com = payload_arrays(payloads, recording.t)
+    return identify_torque_constants(
+        model, recording.t, recording.q, recording.dq, recording.effort, mass, com,
+        prior=prior.torque_constants, keep=keep, frame=frames.pop())
+
+
+def _parameters(model: RobotModel, constants: FloatArray, identified: Any,
+                friction: FrictionParameters | None, gravity: GravityFit | None, prior: Prior,
+                statistics: dict[str, Any], recordings: Mapping[str, Recording | None],
+                urdf_name: str) -> CompensationParameters:
+    """Return the merged parameters: identified where a step ran, the prior elsewhere."""
+    basis, theta = prior.gravity_basis, prior.gravity_parameters
+    if gravity is not None:
+        basis, theta = gravity.basis, gravity.parameters
     provenance = {
         'tool': f'nullspace-collision identify {__version__}',
         'order': 'friction, torque constants, gravity',
         'prior': prior.source,
-        'inputs': {key: rec.name for key, rec in (('friction', friction),
-                                                   ('torque_constants', torque_constants),
-                                                   ('gravity', gravity)) if rec is not None},
+        'inputs': {key: rec.name for key, rec in recordings.items() if rec is not None},
     }
-    params = CompensationParameters(
+    return CompensationParameters(
         joint_names=model.joint_names,
         torque_constants=_readonly(constants),
-        torque_constants_identified=_readonly(identified),
-        friction=friction_params,
-        gravity_basis=basis_out,
-        gravity_parameters=theta_out,
+        torque_constants_identified=_readonly(np.array(identified, dtype=bool)),
+        friction=friction,
+        gravity_basis=basis,
+        gravity_parameters=theta,
         effort_unit='current',
         urdf=urdf_name,
         kinematics_sha256=kinematics_fingerprint(model),
-        gravity_names=basis_out.names(model) if basis_out is not None else (),
+        gravity_names=basis.names(model) if basis is not None else (),
         statistics=statistics,
         provenance=provenance,
     )
-    return IdentifyResult(params, fric_fit, k_fit, g_fit, prior, tuple(notes))
 
 
 def _readonly(arr: Any) -> Any:
@@ -392,8 +368,8 @@ def format_report(result: IdentifyResult, model: RobotModel) -> str:
     if fr is not None:
         k = result.parameters.torque_constants
         lines.append('Step 1, friction (current units; gravity offset per posture):'
-                     if result.parameters.statistics.get('friction', {}).get('offset') ==
-                     'model' else 'Step 1, friction (current units; mean-current offset):')
+                     if fr.offset == 'model' else
+                     'Step 1, friction (current units; mean-current offset):')
         lines.append(f'  {"joint":<8} {"S [A]":<18} {"alpha [s/rad]":<18} '
                      f'{"b [N·m·s/rad]":<17} {"R²":>6} {"RMS [A]":>8} {"cond":>7}   '
                      f'paper steps: S_plateau, alpha_logit')
@@ -444,17 +420,17 @@ def result_to_dict(result: IdentifyResult, model: RobotModel) -> dict[str, Any]:
     params = result.parameters
     out: dict[str, Any] = {
         'joint_names': list(model.joint_names),
-        'torque_constants': _nan_list(params.torque_constants),
+        'torque_constants': finite_or_none(params.torque_constants),
         'torque_constants_identified': [bool(x) for x in params.torque_constants_identified],
         'statistics': params.statistics,
         'notes': list(result.notes),
     }
     if params.friction is not None:
-        out['friction'] = {'s': _nan_list(params.friction.s),
-                           'alpha': _nan_list(params.friction.alpha),
-                           'viscous': _nan_list(params.friction.viscous)}
+        out['friction'] = {'s': finite_or_none(params.friction.s),
+                           'alpha': finite_or_none(params.friction.alpha),
+                           'viscous': finite_or_none(params.friction.viscous)}
     if params.gravity_parameters is not None:
-        out['gravity'] = {'parameters': _nan_list(params.gravity_parameters),
+        out['gravity'] = {'parameters': finite_or_none(params.gravity_parameters),
                           'names': list(params.gravity_names)}
     return out
 
