@@ -28,7 +28,7 @@ from dataclasses import dataclass, fields
 from itertools import count
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, get_type_hints
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,6 +78,10 @@ class SimSample:
     contact_kinds: tuple[str, ...]
     contact_forces: FloatArray
 
+
+#: Fields of SimSample that are plain Python scalars, and their type.
+_SCALARS: dict[str, type] = {name: kind for name, kind in get_type_hints(SimSample).items()
+                             if kind in (bool, int, float, str)}
 
 #: Fields of SimRun that are not per-sample arrays.
 _META = ('scenario', 'seed', 'rate_hz', 'joint_names', 'contact_names', 'contact_kinds')
@@ -162,10 +166,7 @@ class SimRun:
     def sample(self, k: int) -> SimSample:
         """Return sample ``k`` as a :class:`SimSample`."""
         values = {name: getattr(self, name)[k] for name in self.array_fields()}
-        scalars = {'stamp_ns': int, 't': float, 'cycle': int, 'command': int,
-                   'contact_link': str, 'collision': bool, 'manipulation': bool,
-                   'payload_mass': float}
-        for name, kind in scalars.items():
+        for name, kind in _SCALARS.items():
             values[name] = kind(values[name])
         return SimSample(joint_names=self.joint_names, contact_names=self.contact_names,
                          contact_kinds=self.contact_kinds, **values)
@@ -180,12 +181,17 @@ class SimRun:
 
 @dataclass(frozen=True, eq=False)
 class _Cycle:
-    """The noise-free truth of one cycle (N_c samples)."""
+    """The noise-free truth of one cycle (N_c samples), named as the fields of :class:`SimRun`.
+
+    Every array field of :class:`SimRun` that is not reported (time, cycle, the noisy ``q``,
+    ``dq`` and ``effort``) is copied from the field of the same name here; ``t`` is the time
+    within the cycle, ``friction`` and ``contact_torque`` are parts of ``tau``.
+    """
 
     t: FloatArray
-    q: FloatArray
-    dq: FloatArray
-    ddq: FloatArray
+    q_true: FloatArray
+    dq_true: FloatArray
+    ddq_true: FloatArray
     tau: FloatArray
     command: NDArray[np.int64]
     manipulation_wrench: FloatArray
@@ -259,13 +265,12 @@ class Simulator:
             model = truth.with_payload(float(key[0]), tuple(key[1:]))
             tau[rows] += model.inverse_dynamics(traj.q[rows], traj.dq[rows], traj.ddq[rows])
         self._check_limits(traj.dq, tau, t)
-        return _Cycle(
-            t=t, q=traj.q, dq=traj.dq, ddq=traj.ddq, tau=tau, command=traj.command,
-            manipulation_wrench=contacts.manipulation_wrench,
-            collision_wrench=contacts.collision_wrench, contact_link=contacts.contact_link,
-            contact_point=contacts.contact_point, collision=contacts.collision,
-            manipulation=contacts.manipulation, payload_mass=mass, payload_com=com,
-            contact_forces=contacts.forces, friction=friction, contact_torque=contacts.torque)
+        names = {f.name for f in fields(_Cycle)}
+        same = {f.name: getattr(contacts, f.name) for f in fields(contacts) if f.name in names}
+        return _Cycle(t=t, q_true=traj.q, dq_true=traj.dq, ddq_true=traj.ddq, tau=tau,
+                      command=traj.command, payload_mass=mass, payload_com=com,
+                      contact_forces=contacts.forces, friction=friction,
+                      contact_torque=contacts.torque, **same)
 
     def _check_limits(self, dq: FloatArray, tau: FloatArray, t: FloatArray) -> None:
         model = self.truth.model
@@ -286,7 +291,7 @@ class Simulator:
         size = self.cycle_samples
         n = len(self.joint_names)
         current = truth.tau / self.truth.torque_constants
-        q, dq = truth.q.copy(), truth.dq.copy()
+        q, dq = truth.q_true.copy(), truth.dq_true.copy()
         if self.noise:
             levels = self.truth.noise
             rng = np.random.default_rng([self.seed, cycle])
@@ -299,21 +304,17 @@ class Simulator:
                 q, dq, current = (a.astype(np.float32).astype(np.float64)
                                   for a in (q, dq, current))
         index = cycle * size + np.arange(size, dtype=np.int64)
+        reported: dict[str, Any] = {
+            'stamp_ns': EPOCH_NS + index * self.period_ns, 't': index / self.rate_hz,
+            'cycle': np.full(size, cycle, dtype=np.int64), 'q': q, 'dq': dq, 'effort': current}
+        copied = {name: getattr(truth, name).copy() for name in SimRun.array_fields()
+                  if name not in reported}
         return SimRun(
             scenario=self.scenario.name, seed=self.seed, rate_hz=self.rate_hz,
             joint_names=self.joint_names,
             contact_names=tuple(c.name for c in self.scenario.contacts),
             contact_kinds=tuple(c.kind for c in self.scenario.contacts),
-            stamp_ns=EPOCH_NS + index * self.period_ns, t=index / self.rate_hz,
-            cycle=np.full(size, cycle, dtype=np.int64), q=q, dq=dq, effort=current,
-            tau=truth.tau.copy(), command=truth.command.copy(),
-            manipulation_wrench=truth.manipulation_wrench.copy(),
-            collision_wrench=truth.collision_wrench.copy(),
-            contact_link=truth.contact_link.copy(), contact_point=truth.contact_point.copy(),
-            collision=truth.collision.copy(), manipulation=truth.manipulation.copy(),
-            q_true=truth.q.copy(), dq_true=truth.dq.copy(), ddq_true=truth.ddq.copy(),
-            payload_mass=truth.payload_mass.copy(), payload_com=truth.payload_com.copy(),
-            contact_forces=truth.contact_forces.copy())
+            **reported, **copied)
 
     @property
     def default_duration(self) -> float:
