@@ -181,28 +181,19 @@ class SimRun:
 
 @dataclass(frozen=True, eq=False)
 class _Cycle:
-    """The noise-free truth of one cycle (N_c samples), named as the fields of :class:`SimRun`.
+    """The noise-free truth of one cycle (N_c samples).
 
-    Every array field of :class:`SimRun` that is not reported (time, cycle, the noisy ``q``,
-    ``dq`` and ``effort``) is copied from the field of the same name here; ``t`` is the time
-    within the cycle, ``friction`` and ``contact_torque`` are parts of ``tau``.
+    Attributes:
+        t: time within the cycle [s], (N_c,).
+        truth: every per-sample field of :class:`SimRun` but those each cycle reports anew
+            (``stamp_ns``, ``t``, ``cycle`` and the noisy ``q``, ``dq``, ``effort``), by field
+            name: the same in every cycle.
+        friction: the friction part of ``truth['tau']`` [N·m], (N_c, n).
+        contact_torque: the contacts' part of it, ``sum J^T f`` [N·m], (N_c, n).
     """
 
     t: FloatArray
-    q_true: FloatArray
-    dq_true: FloatArray
-    ddq_true: FloatArray
-    tau: FloatArray
-    command: NDArray[np.int64]
-    manipulation_wrench: FloatArray
-    collision_wrench: FloatArray
-    contact_link: NDArray[np.str_]
-    contact_point: FloatArray
-    collision: NDArray[np.bool_]
-    manipulation: NDArray[np.bool_]
-    payload_mass: FloatArray
-    payload_com: FloatArray
-    contact_forces: FloatArray
+    truth: dict[str, NDArray[Any]]
     friction: FloatArray
     contact_torque: FloatArray
 
@@ -265,12 +256,13 @@ class Simulator:
             model = truth.with_payload(float(key[0]), tuple(key[1:]))
             tau[rows] += model.inverse_dynamics(traj.q[rows], traj.dq[rows], traj.ddq[rows])
         self._check_limits(traj.dq, tau, t)
-        names = {f.name for f in fields(_Cycle)}
-        same = {f.name: getattr(contacts, f.name) for f in fields(contacts) if f.name in names}
-        return _Cycle(t=t, q_true=traj.q, dq_true=traj.dq, ddq_true=traj.ddq, tau=tau,
-                      command=traj.command, payload_mass=mass, payload_com=com,
-                      contact_forces=contacts.forces, friction=friction,
-                      contact_torque=contacts.torque, **same)
+        run_fields = set(SimRun.array_fields())
+        arrays = {'q_true': traj.q, 'dq_true': traj.dq, 'ddq_true': traj.ddq, 'tau': tau,
+                  'command': traj.command, 'payload_mass': mass, 'payload_com': com,
+                  'contact_forces': contacts.forces}
+        arrays.update({f.name: getattr(contacts, f.name) for f in fields(contacts)
+                       if f.name in run_fields})
+        return _Cycle(t=t, truth=arrays, friction=friction, contact_torque=contacts.torque)
 
     def _check_limits(self, dq: FloatArray, tau: FloatArray, t: FloatArray) -> None:
         model = self.truth.model
@@ -287,11 +279,11 @@ class Simulator:
     # -- reporting -----------------------------------------------------------------------
     def _chunk(self, cycle: int) -> SimRun:
         """Return cycle ``cycle`` of the endless run, reported with its own noise."""
-        truth = self._cycle
+        arrays = self._cycle.truth
         size = self.cycle_samples
         n = len(self.joint_names)
-        current = truth.tau / self.truth.torque_constants
-        q, dq = truth.q_true.copy(), truth.dq_true.copy()
+        current = arrays['tau'] / self.truth.torque_constants
+        q, dq = arrays['q_true'].copy(), arrays['dq_true'].copy()
         if self.noise:
             levels = self.truth.noise
             rng = np.random.default_rng([self.seed, cycle])
@@ -304,11 +296,10 @@ class Simulator:
                 q, dq, current = (a.astype(np.float32).astype(np.float64)
                                   for a in (q, dq, current))
         index = cycle * size + np.arange(size, dtype=np.int64)
-        reported: dict[str, Any] = {
+        reported = {
             'stamp_ns': EPOCH_NS + index * self.period_ns, 't': index / self.rate_hz,
             'cycle': np.full(size, cycle, dtype=np.int64), 'q': q, 'dq': dq, 'effort': current}
-        copied = {name: getattr(truth, name).copy() for name in SimRun.array_fields()
-                  if name not in reported}
+        copied = {name: values.copy() for name, values in arrays.items()}
         return SimRun(
             scenario=self.scenario.name, seed=self.seed, rate_hz=self.rate_hz,
             joint_names=self.joint_names,
@@ -369,6 +360,7 @@ class Simulator:
         ``contacts`` (``sum J^T f``), ``total``.
         """
         cyc = self._cycle
-        rigid = cyc.tau - cyc.friction - cyc.contact_torque
+        tau = cyc.truth['tau']
+        rigid = tau - cyc.friction - cyc.contact_torque
         return {'rigid_body': rigid, 'friction': cyc.friction.copy(),
-                'contacts': cyc.contact_torque.copy(), 'total': cyc.tau.copy()}
+                'contacts': cyc.contact_torque.copy(), 'total': tau.copy()}
