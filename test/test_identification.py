@@ -353,6 +353,8 @@ def test_calibration_rules_on_known_norms() -> None:
     assert cal.above_paper == 0
     assert cal.quantile_threshold == pytest.approx(1.2 * np.quantile(norms, 0.99))
     assert cal.above_quantile == 3 and cal.longest_run_quantile == 3
+    flat = calibration_from_norms(t, np.ones(1000), factor=1.2, quantile=0.99)
+    assert flat.above_quantile == 0 and flat.longest_run_quantile == 0
     with pytest.raises(InvalidValue, match='factor'):
         calibration_from_norms(t, norms, factor=0.9)
 

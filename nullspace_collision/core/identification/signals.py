@@ -123,14 +123,9 @@ def active_motion(t: ArrayLike, dq: ArrayLike, min_speed: float, window: float) 
     if not fast.any():
         return out
     for j in range(v.shape[1]):
-        idx = np.flatnonzero(fast[:, j])
-        if idx.size == 0:
+        if not fast[:, j].any():
             continue
-        fast_t = times[idx]
-        pos = np.searchsorted(fast_t, times)
-        before = np.abs(times - fast_t[np.clip(pos - 1, 0, idx.size - 1)])
-        after = np.abs(fast_t[np.clip(pos, 0, idx.size - 1)] - times)
-        inside = (pos > 0) & (pos < idx.size)
+        before, after, inside = _gaps(times, fast[:, j])
         out[:, j] = fast[:, j] | (inside & (before <= window) & (after <= window))
     return out
 
@@ -156,15 +151,31 @@ def reversal_mask(t: ArrayLike, dq: ArrayLike, speed: float, margin: float) -> B
     slow = v < speed
     out = ~slow
     for j in range(v.shape[1]):
-        idx = np.flatnonzero(slow[:, j])
-        if idx.size == 0:
+        if not slow[:, j].any():
             continue
-        slow_t = times[idx]
-        pos = np.searchsorted(slow_t, times)
-        before = np.abs(times - slow_t[np.clip(pos - 1, 0, idx.size - 1)])
-        after = np.abs(slow_t[np.clip(pos, 0, idx.size - 1)] - times)
+        before, after, _ = _gaps(times, slow[:, j])
         out[:, j] &= np.minimum(before, after) > margin
     return out
+
+
+def _gaps(times: FloatArray, marked: BoolArray) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Return, per sample, the time to the nearest marked sample before and at-or-after it.
+
+    Args:
+        times: sample times [s], (T,), increasing.
+        marked: (T,) bool with at least one True.
+
+    Returns:
+        ``before`` and ``after`` [s], (T,) (where there is no marked sample on a side, the
+        distance to the nearest one on the other side), and ``inside``: marked samples lie
+        on both sides.
+    """
+    idx = np.flatnonzero(marked)
+    marked_t = times[idx]
+    pos = np.searchsorted(marked_t, times)
+    before = np.abs(times - marked_t[np.clip(pos - 1, 0, idx.size - 1)])
+    after = np.abs(marked_t[np.clip(pos, 0, idx.size - 1)] - times)
+    return before, after, (pos > 0) & (pos < idx.size)
 
 
 def dynamic_torque(model: RobotModel, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> FloatArray:
