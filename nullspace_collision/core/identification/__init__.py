@@ -33,6 +33,11 @@ Each fit reports estimates with standard errors, the condition number of its reg
 (columns scaled to unit norm), R² and the RMS residual. Data that cannot determine the
 parameters (a joint that never moves, too few postures, a payload that loads no joint) raises
 :class:`~nullspace_collision.exceptions.InvalidValue` saying what motion is missing.
+
+One module per step (:mod:`.friction`, :mod:`.torque_constants`, :mod:`.gravity`) and what
+they share: :mod:`.regression` (the least squares and :class:`Regression`) and :mod:`.signals`
+(input checks, the offline derivative, where joints move). The public names are re-exported
+here.
 """
 
 from __future__ import annotations
