@@ -9,6 +9,7 @@ acceptance criteria are about (run with ``-s`` to see them).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -310,6 +311,37 @@ def test_gravity_refuses_too_little_motion(model: RobotModel, truth: RobotModel)
         identify_gravity(model, t, q, dq * 0.01, i, K_TRUE, None, reversal_speed=0.05)
 
 
+# -- what the fits report ----------------------------------------------------------------------
+def test_fit_statistics_are_json_ready_and_carry_the_fits_figures(
+        model: RobotModel, truth: RobotModel) -> None:
+    """Each fit's to_dict survives JSON and holds its own standard errors and fit quality."""
+    from nullspace_collision.core.compensation import FrictionParameters
+
+    q, dq, ddq, t = sines(range(6))
+    fric = identify_friction(model, t, q, dq, currents(truth, q, dq, ddq, noise=0.01, seed=2),
+                             torque_constants=K_TRUE, offset='mean')
+    tq, qq, dqq, iq, mass, com = static_payloads(
+        truth, [(0.0, (0, 0, 0)), (1.0, (0.06, 0, 0.05)), (2.0, (0, 0.06, 0.05))])
+    k_fit = identify_torque_constants(model, tq, qq, dqq, iq, mass, com, prior=K_NOMINAL)
+    q, dq, ddq, t = slow_motion(60.0)
+    g_fit = identify_gravity(model, t, q, dq, currents(truth, q, dq, ddq, noise=0.03, seed=4),
+                             K_TRUE, FrictionParameters.create(6, S_TRUE, ALPHA_TRUE, B_TRUE))
+    data = {key: json.loads(json.dumps(fit.to_dict()))
+            for key, fit in (('friction', fric), ('k', k_fit), ('gravity', g_fit))}
+    assert data['friction']['offset'] == 'mean'
+    assert data['friction']['alpha_std'] == [j.alpha_std for j in fric.joints]
+    assert data['friction']['rms_A'] == [j.regression.rms for j in fric.joints]
+    assert data['k']['std'][0] is None and data['k']['condition_number'][0] is None
+    assert data['k']['std'][1:] == k_fit.std_error[1:].tolist()
+    assert data['k']['postures'] == k_fit.postures > 0
+    assert data['gravity']['std'] == g_fit.regression.std_error.tolist()
+    assert data['gravity']['samples'] == g_fit.regression.samples
+    assert data['gravity']['excluded_near_reversal'] == g_fit.excluded
+    reg = json.loads(json.dumps(g_fit.regression.to_dict()))
+    assert reg['names'] == list(g_fit.regression.names)
+    assert reg['value'] == g_fit.parameters.tolist() and reg['unit'] == 'kg·m'
+
+
 # -- calibration maths -------------------------------------------------------------------------
 def test_calibration_rules_on_known_norms() -> None:
     """Paper rule is factor x max with nothing above; the quantile rule counts what exceeds."""
@@ -321,6 +353,8 @@ def test_calibration_rules_on_known_norms() -> None:
     assert cal.above_paper == 0
     assert cal.quantile_threshold == pytest.approx(1.2 * np.quantile(norms, 0.99))
     assert cal.above_quantile == 3 and cal.longest_run_quantile == 3
+    flat = calibration_from_norms(t, np.ones(1000), factor=1.2, quantile=0.99)
+    assert flat.above_quantile == 0 and flat.longest_run_quantile == 0
     with pytest.raises(InvalidValue, match='factor'):
         calibration_from_norms(t, norms, factor=0.9)
 
