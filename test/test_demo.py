@@ -21,7 +21,6 @@ import pytest
 
 from nullspace_collision.commands.demo import DemoRow, detector_setup, summarize
 from nullspace_collision.config import load_detector_config
-from nullspace_collision.exceptions import ConfigError
 from nullspace_collision.sim import Simulator
 
 BIN = Path(sys.executable).parent
