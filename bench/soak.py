@@ -173,7 +173,7 @@ def detector_params(folder: Path, threshold: float) -> tuple[Path, float]:
     Returns:
         The file, and its ``stale_timeout`` [s].
     """
-    from nullspace_collision.commands.demo import detector_setup, write_ros_params
+    from nullspace_collision.detector_setup import detector_setup, write_ros_params
 
     config = detector_setup(threshold=threshold, scenario='paper_u_cycle').config
     return write_ros_params(config, folder / 'detector.yaml'), config.stale_timeout

@@ -19,7 +19,7 @@ chunk to chunk). :func:`analyze` turns the result into
 - the largest :math:`\|\tau_n\|` over the collision-free samples (ground truth, or outside the
   detection events without it) and the threshold the paper's rule suggests there,
   :math:`1.2 \max \|\tau_n\|` (Okabe and Honda 2026, §4, via
-  :func:`~nullspace_collision.commands.calibrate.calibration_from_norms`).
+  :func:`~nullspace_collision.calibration.calibration_from_norms`).
 
 Alignment. The mock publishes its ground truth right after the joint states of the same
 sample. Wrenches carry the sample's stamp and are matched by stamp; the Bool and Int32 topics
@@ -461,7 +461,7 @@ class Analysis:
         false_alarms: indices into :attr:`events` of those that overlap no collision
             (only with ground truth).
         suggested: the paper's rule on the collision-free samples (a
-            :class:`~nullspace_collision.commands.calibrate.Calibration`), or None.
+            :class:`~nullspace_collision.calibration.Calibration`), or None.
         degraded_samples: samples whose threshold the conditioning guard raised.
         ground_truth: whether the bag had the collision ground truth.
     """
@@ -504,7 +504,7 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
     Raises:
         InvalidValue: the result does not match the recording.
     """
-    from .commands.calibrate import calibration_from_norms
+    from .calibration import calibration_from_norms
 
     total = len(recording)
     if len(result) != total:

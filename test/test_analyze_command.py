@@ -10,7 +10,7 @@ import shutil
 import pytest
 
 from nullspace_collision import cli
-from nullspace_collision.commands.analyze import detector_setup
+from nullspace_collision.detector_setup import detector_setup
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / 'bags'
@@ -37,7 +37,7 @@ def test_json_summary_of_the_u_cycle(capsys: pytest.CaptureFixture[str]) -> None
         assert collision['force_at_detection_n'] < collision['peak_force_n']
         assert collision['command'] == 1
     det = data['detector']
-    assert 'simulated collision-free run' in det['threshold_from']
+    assert det['threshold_from'] == 'from xarm6_mock_detector.yaml'
     assert det['gravity'].startswith('identified')
     free = data['collision_free']
     assert free['basis'] == 'ground truth' and free['max_norm_nm'] < det['threshold_nm']
@@ -82,8 +82,8 @@ def test_config_file_threshold_and_params(capsys: pytest.CaptureFixture[str],
                         str(IDENTIFIED))
     assert data['detector']['gravity'] == 'identified (xarm6_mock.yaml)'
     assert 'simulated' in data['detector']['threshold_from']
-    default = detector_setup()
-    assert data['detector']['threshold_nm'] == pytest.approx(default.config.threshold, rel=1e-4)
+    auto = detector_setup(threshold='auto')
+    assert data['detector']['threshold_nm'] == pytest.approx(auto.config.threshold, rel=1e-4)
 
 
 def test_progress_goes_to_stderr(capsys: pytest.CaptureFixture[str]) -> None:

@@ -19,8 +19,9 @@ import time
 
 import pytest
 
-from nullspace_collision.commands.demo import DemoRow, detector_setup, summarize
+from nullspace_collision.commands.demo import DemoRow, summarize
 from nullspace_collision.config import load_detector_config
+from nullspace_collision.detector_setup import detector_setup
 from nullspace_collision.sim import Simulator
 
 BIN = Path(sys.executable).parent
@@ -167,10 +168,8 @@ def test_summary_tells_fail_safe_flags_from_detections():
 
 
 def test_the_automatic_threshold_is_the_paper_rule_on_a_collision_free_run():
-    """Without a threshold in the file, sigma = 1.2 x max ||tau_n|| of a free simulated run."""
-    setup = detector_setup(scenario='paper_u_cycle')
-    if not setup.calibration:
-        pytest.skip(f'the shipped parameters set the threshold ({setup.source})')
+    """A threshold of 'auto' is sigma = 1.2 x max ||tau_n|| of a free simulated run."""
+    setup = detector_setup(threshold='auto', scenario='paper_u_cycle')
     cal = setup.calibration
     assert setup.config.threshold == pytest.approx(1.2 * cal['max_norm'])
     run = Simulator('paper_u_cycle', seed=cal['seed']).run()
@@ -179,3 +178,17 @@ def test_the_automatic_threshold_is_the_paper_rule_on_a_collision_free_run():
     nominal = load_detector_config(Path(__file__).resolve().parents[1] / 'config'
                                    / 'xarm6_nominal.yaml')
     assert setup.config.tcp_offset == nominal.tcp_offset
+
+
+def test_the_shipped_mock_parameters_hold_the_calibrated_threshold():
+    """config/xarm6_mock_detector.yaml is the mock's compensation and its 'auto' threshold.
+
+    Its threshold line is what its header's calibrate command writes: the paper's rule on the
+    collision-free run, rounded up to the next 0.001 N·m (within a CPU's rounding of it).
+    """
+    shipped = detector_setup()
+    assert shipped.calibration == {} and 'xarm6_mock_detector.yaml' in shipped.source
+    assert shipped.config.gravity_compensation == 'identified'
+    assert shipped.config.friction_compensation and shipped.config.effort_unit == 'current'
+    auto = detector_setup(threshold='auto').config.threshold
+    assert auto <= shipped.config.threshold <= auto + 1e-3 + 1e-9

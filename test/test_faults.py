@@ -27,9 +27,9 @@ from ros_helpers import (
     ros_env,
 )
 
-from nullspace_collision.commands.demo import detector_setup, write_ros_params
 from nullspace_collision.config import DetectorConfig, build_pipeline
 from nullspace_collision.core.detector import DetectionPipeline
+from nullspace_collision.detector_setup import detector_setup, write_ros_params
 from nullspace_collision.nodes.conversions import JointStateReader, stamp_to_ns
 from nullspace_collision.supervisor import Child
 

@@ -20,10 +20,8 @@ import pinocchio as pin
 import pytest
 
 from nullspace_collision import cli
-from nullspace_collision.commands.calibrate import (
-    calibration_from_norms,
-    write_threshold,
-)
+from nullspace_collision.calibration import calibration_from_norms
+from nullspace_collision.commands.calibrate import write_threshold
 from nullspace_collision.compensation_file import (
     PayloadSegment,
     load_compensation,

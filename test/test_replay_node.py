@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from nullspace_collision.bag import BagWriter, read_joint_states
-from nullspace_collision.commands.demo import write_ros_params
 from nullspace_collision.config import build_pipeline, load_detector_config
+from nullspace_collision.detector_setup import write_ros_params
 from nullspace_collision.nodes.replay_node import time_ordered
 from nullspace_collision.sim import Simulator
 

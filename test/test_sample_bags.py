@@ -17,8 +17,9 @@ import yaml
 
 from nullspace_collision import cli
 from nullspace_collision.bag.reader import open_bag, read_joint_states, read_topic_arrays
-from nullspace_collision.commands.analyze import analyze_bag, detector_setup, summarize
+from nullspace_collision.commands.analyze import analyze_bag, summarize
 from nullspace_collision.compensation_file import load_compensation
+from nullspace_collision.detector_setup import detector_setup
 from nullspace_collision.sim import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]

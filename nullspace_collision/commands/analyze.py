@@ -18,10 +18,10 @@ collision, e.g. during manipulation); and the threshold the paper's rule (1.2 x 
 collision-free ``||tau_n||``) suggests on this bag.
 
 The detector configuration follows the demo's rules for the mock
-(:func:`detector_setup`): ``--config FILE`` as it is; without it, the shipped
-``config/xarm6_detector.yaml`` (else ``config/xarm6_nominal.yaml``) switched to the mock's
-identified compensation ``config/identified/xarm6_mock.yaml``. ``--params FILE`` switches to
-that identified-parameters file's compensation instead. The threshold is ``--threshold`` when
+(:func:`~nullspace_collision.detector_setup.detector_setup`): ``--config FILE`` as it is;
+without it, the shipped ``config/xarm6_mock_detector.yaml`` (the mock's identified
+compensation and its calibrated threshold). ``--params FILE`` switches to that
+identified-parameters file's compensation instead. The threshold is ``--threshold`` when
 given; else the file's own when the compensation is the file's; else the paper's rule on a
 simulated collision-free run of ``paper_u_cycle`` (seed 1000, ground-truth collisions left
 out), as ``nullspace-collision demo`` does. The output says which.
@@ -35,8 +35,6 @@ A progress line goes to stderr when it is a terminal, or with ``--progress``.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
-from functools import lru_cache
 import json
 import math
 from pathlib import Path
@@ -48,21 +46,16 @@ import numpy as np
 
 from ..analysis import Analysis, Recording, analyze, read_recording, run_engine
 from ..config import (
-    DetectorConfig,
     build_model,
     build_pipeline,
-    load_detector_config,
-    package_root,
 )
 from ..core.detector import PAPER_SAFETY_FACTOR, BatchResult
 from ..core.runs import true_runs
+from ..detector_setup import DetectorSetup, detector_setup
 
 __all__ = [
-    'CALIBRATION_SCENARIO',
-    'DetectorSetup',
     'analyze_bag',
     'command',
-    'detector_setup',
     'format_summary',
     'plot_analysis',
     'register',
@@ -70,103 +63,10 @@ __all__ = [
     'summarize',
 ]
 
-#: The collision-free run the default threshold is calibrated on (as the demo does).
-CALIBRATION_SCENARIO = 'paper_u_cycle'
 #: Plots draw at most this many points per line (a max envelope keeps every peak).
 PLOT_POINTS = 20_000
 #: Rows of the event and collision tables in the text report (``--json`` has them all).
 TEXT_ROWS = 25
-
-
-# -- the configuration -----------------------------------------------------------------------
-@dataclass(frozen=True)
-class DetectorSetup:
-    """The detector configuration an analysis runs with, and where it came from.
-
-    Attributes:
-        config: the validated configuration.
-        source: the file(s) it came from.
-        threshold_note: how the threshold was chosen.
-    """
-
-    config: DetectorConfig
-    source: str
-    threshold_note: str
-
-
-@lru_cache(maxsize=8)
-def _calibrated(config: DetectorConfig) -> tuple[float, float, int, int]:
-    """Return the demo's calibrated threshold, max norm, samples and seed (cached)."""
-    from .demo import calibrated_threshold
-
-    cal = calibrated_threshold(config, CALIBRATION_SCENARIO, None, 0)
-    return (float(cal['threshold']), float(cal['max_norm']), int(cal['samples']),
-            int(cal['seed']))
-
-
-def _identified(config: DetectorConfig, params: str | Path) -> DetectorConfig:
-    """Return ``config`` switched to the compensation of an identified-parameters file."""
-    from ..compensation_file import identified_overrides
-
-    return config.with_changes(identified_overrides(params))
-
-
-def detector_setup(config: str | Path | None = None, params: str | Path | None = None,
-                   threshold: float | None = None) -> DetectorSetup:
-    """Return the detector configuration of an analysis: the demo's rules for the mock.
-
-    As :func:`nullspace_collision.commands.demo.detector_setup`: with ``config``, that file as
-    it is; without, the shipped ``config/xarm6_detector.yaml`` (else
-    ``config/xarm6_nominal.yaml``) switched to the mock's identified compensation
-    ``config/identified/xarm6_mock.yaml`` when present. ``params`` switches the result to
-    that identified-parameters file's compensation instead. The threshold is ``threshold``
-    when given; else the file's when it sets one and the compensation is the file's own; else
-    the paper's rule on a simulated collision-free run (the demo's
-    :func:`~nullspace_collision.commands.demo.calibrated_threshold`, ``paper_u_cycle``, seed
-    1000; computed once per configuration and process).
-
-    Args:
-        config: a detector parameters file, or None for the shipped ones.
-        params: an identified-parameters file whose compensation to use, or None.
-        threshold: the threshold [N·m], or None.
-
-    Returns:
-        The configuration and where it came from.
-
-    Raises:
-        ConfigError, InvalidValue: a file that does not load, a bad threshold.
-    """
-    root = package_root() / 'config'
-    mock = root / 'identified' / 'xarm6_mock.yaml'
-    switched = False
-    if config is not None:
-        path = Path(config)
-        cfg = load_detector_config(path)
-        source = str(path)
-    else:
-        path = root / 'xarm6_detector.yaml'
-        if not path.is_file():
-            path = root / 'xarm6_nominal.yaml'
-        cfg = load_detector_config(path)
-        source = path.name
-        if params is None and mock.is_file() and cfg.gravity_compensation != 'identified':
-            params = mock
-    if params is not None:
-        cfg = _identified(cfg, params)
-        source += f' with the identified compensation {Path(params).name}'
-        switched = True
-    if threshold is not None:
-        cfg = cfg.with_changes({'threshold': float(threshold)})
-        return DetectorSetup(cfg, source, '--threshold')
-    from .demo import sets_threshold
-
-    if not switched and sets_threshold(path):
-        return DetectorSetup(cfg, source, f'from {path.name}')
-    value, peak, samples, seed = _calibrated(cfg)
-    cfg = cfg.with_changes({'threshold': value})
-    note = (f'{PAPER_SAFETY_FACTOR:g} x max ||tau_n|| {peak:.3f} N·m of a simulated '
-            f'collision-free run of {CALIBRATION_SCENARIO}, seed {seed}, {samples} samples')
-    return DetectorSetup(cfg, source, note)
 
 
 # -- progress ----------------------------------------------------------------------------------
@@ -532,7 +432,7 @@ def run(bag: str, *, config: str | None = None, params: str | None = None,
     """
     stream = sys.stdout if out is None else out
     show = sys.stderr.isatty() if progress is None else progress
-    setup = detector_setup(config, params, threshold)
+    setup = detector_setup(config, identified=params, threshold=threshold)
     recording, result, found = analyze_bag(bag, setup, topic=topic, progress=show)
     summary = summarize(bag, recording, found, setup)
     if plot is not None:

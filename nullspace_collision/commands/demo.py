@@ -7,14 +7,16 @@
                              [--params FILE] [--threshold auto|N·m] [--json]
 
 Starts two separate processes on a ROS domain of the demo's own (a free ``ROS_DOMAIN_ID`` in
-1..100, held with a file lock, see :class:`DomainLease`) with DDS on loopback
+1..100, held with a file lock, see :class:`~nullspace_collision.supervisor.DomainLease`)
+with DDS on loopback
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``):
 
 - ``mock_xarm`` in namespace ``/xarm`` (``/xarm/joint_states``, like xarm_ros2's driver),
   playing the scenario (default ``paper_u_cycle``, the paper's U cycle);
 - ``detector``, remapped ``joint_states:=/xarm/joint_states``, with the shipped detector
-  parameters switched to the mock's identified compensation, the threshold by the paper's
-  rule on a simulated collision-free run (see :func:`detector_setup`).
+  parameters for the mock, ``config/xarm6_mock_detector.yaml`` (the mock's identified
+  compensation and a threshold calibrated on a collision-free simulated run; see
+  :func:`~nullspace_collision.detector_setup.detector_setup`).
 
 The demo itself subscribes to the detector's outputs and the mock's ground truth, prints one
 line per change of state (time, command No., ``||tau_n||``, threshold, COLLISION/ok, ground
@@ -42,7 +44,7 @@ import bisect
 import collections
 from collections.abc import Iterator, Sequence
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import json
 import math
 import os
@@ -54,24 +56,19 @@ import time
 from typing import Any, TextIO
 
 import numpy as np
-import yaml
 
-from ..config import DetectorConfig, load_detector_config, package_root
-from ..core.detector import PAPER_SAFETY_FACTOR
 from ..core.runs import true_runs
+from ..detector_setup import detector_setup, write_ros_params
 from ..exceptions import ConfigError, InvalidValue
 from ..supervisor import Child, DomainLease, console_command, ros_environment
 
 __all__ = [
     'DemoRow',
-    'DetectorSetup',
     'command',
-    'detector_setup',
     'format_summary',
     'register',
     'run_demo',
     'summarize',
-    'write_ros_params',
 ]
 
 #: Namespace of the mock (like xarm_ros2's ``hw_ns``).
@@ -82,137 +79,11 @@ DETECTOR = '/detector'
 #: Bounded waits [s].
 STARTUP_TIMEOUT = 60.0
 STALL_GRACE = 10.0
-#: Seed offset of the collision-free calibration run (never the demo run's own noise).
-CALIBRATION_SEED_OFFSET = 1000
 #: Longest wait for the unstamped value that goes with a stamped message [s].
 RESOLVE_DELAY = 0.5
 #: A sample whose other half (detector or ground truth) is this much older than the newest
 #: is counted as lost [s].
 PRUNE_AFTER = 2.0
-
-
-# -- the detector's configuration -----------------------------------------------------------------
-@dataclass(frozen=True)
-class DetectorSetup:
-    """The detector parameters the demo runs with, and where they came from.
-
-    Attributes:
-        config: the validated configuration.
-        source: the file(s) it came from.
-        threshold_note: how the threshold was chosen.
-        calibration: the collision-free run's numbers when the threshold was computed.
-    """
-
-    config: DetectorConfig
-    source: str
-    threshold_note: str
-    calibration: dict[str, Any] = field(default_factory=dict)
-
-
-def sets_threshold(path: Path) -> bool:
-    """Return whether a parameters file sets ``threshold`` anywhere."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError):
-        return False
-
-    def walk(node: Any) -> bool:
-        if isinstance(node, dict):
-            return 'threshold' in node or any(walk(v) for v in node.values())
-        return False
-
-    return walk(data)
-
-
-def calibrated_threshold(config: DetectorConfig, scenario: str, rate_hz: float | None,
-                         seed: int) -> dict[str, Any]:
-    """Return the paper's threshold for ``config`` on a collision-free simulated run.
-
-    The run is one default run of ``scenario`` (its ``cycles``) with another noise seed than
-    the demo's, its ground-truth collision samples left out; the threshold is
-    ``1.2 x max ||tau_n||`` over it (Okabe and Honda 2026, §4).
-
-    Returns:
-        ``threshold`` [N·m], ``max_norm`` [N·m], ``samples``, ``excluded``, ``seed``.
-    """
-    from ..config import build_pipeline
-    from ..sim import Simulator
-    from .calibrate import calibration_from_norms
-
-    calibration_seed = seed + CALIBRATION_SEED_OFFSET
-    run = Simulator(scenario, seed=calibration_seed, rate_hz=rate_hz).run()
-    free = ~run.collision
-    batch = build_pipeline(config).process(run.q[free], run.dq[free], run.effort[free])
-    cal = calibration_from_norms(run.t[free], batch.norm, factor=PAPER_SAFETY_FACTOR,
-                                 gain=batch.gain, excluded=int(np.count_nonzero(~free)))
-    return {'threshold': float(cal.paper_threshold), 'max_norm': float(cal.max_norm),
-            'samples': cal.samples, 'excluded': cal.excluded, 'seed': calibration_seed}
-
-
-def detector_setup(params: str | None = None, threshold: float | str | None = None, *,
-                   scenario: str = 'paper_u_cycle', rate_hz: float | None = None,
-                   seed: int = 0) -> DetectorSetup:
-    """Return the detector parameters for the mock.
-
-    With ``params``, that detector parameters file (ROS ``ros__parameters`` or plain YAML) as
-    it is. Without, the shipped ones: ``config/xarm6_detector.yaml`` (else the nominal
-    ``config/xarm6_nominal.yaml``), switched to the mock's identified compensation
-    ``config/identified/xarm6_mock.yaml`` when that file is present.
-
-    The threshold is ``threshold`` when it is a number; ``'auto'`` is the paper's rule on a
-    collision-free simulated run (:func:`calibrated_threshold`); None is the file's threshold
-    when it sets one and the compensation is the file's own, else ``'auto'`` (a threshold only
-    holds with the compensation it was calibrated with).
-
-    Raises:
-        ConfigError, InvalidValue: a parameters file that does not load.
-    """
-    root = package_root() / 'config'
-    identified = root / 'identified' / 'xarm6_mock.yaml'
-    switched = False
-    if params is not None:
-        path = Path(params)
-        config = load_detector_config(path)
-        source = str(path)
-    else:
-        path = root / 'xarm6_detector.yaml'
-        if not path.is_file():
-            path = root / 'xarm6_nominal.yaml'
-        config = load_detector_config(path)
-        source = path.name
-        if identified.is_file() and config.gravity_compensation != 'identified':
-            from ..compensation_file import identified_overrides
-
-            config = config.with_changes(identified_overrides(identified))
-            source += f' with the identified compensation identified/{identified.name}'
-            switched = True
-    if isinstance(threshold, int | float):
-        config = config.with_changes({'threshold': float(threshold)})
-        return DetectorSetup(config, source, f'{threshold:g} N·m (--threshold)')
-    if threshold is None and not switched and sets_threshold(path):
-        return DetectorSetup(config, source, f'{config.threshold:g} N·m (from {path.name})')
-    cal = calibrated_threshold(config, scenario, rate_hz, seed)
-    config = config.with_changes({'threshold': cal['threshold']})
-    note = (f'{cal["threshold"]:.3f} N·m = {PAPER_SAFETY_FACTOR:g} x max ||tau_n|| '
-            f'{cal["max_norm"]:.3f} N·m of a simulated collision-free run of {scenario} '
-            f'(seed {cal["seed"]}, {cal["samples"]} samples)')
-    return DetectorSetup(config, source, note, cal)
-
-
-def write_ros_params(config: DetectorConfig, path: str | Path,
-                     node_name: str = 'detector') -> Path:
-    """Write ``config`` as a ROS parameters file for ``node_name`` (``--params-file``).
-
-    Empty lists are left out (ROS cannot type them; absent means "not set").
-
-    Returns:
-        The path written.
-    """
-    values = {k: v for k, v in config.to_parameters().items() if v != []}
-    out = Path(path)
-    out.write_text(yaml.safe_dump({node_name: {'ros__parameters': values}}, sort_keys=False),
-                   encoding='utf-8')
-    return out
 
 
 # -- rows and the summary -------------------------------------------------------------------------
@@ -347,7 +218,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     expected = summary.get('samples_expected')
     lost = '' if expected is None else f' of {expected} sent'
     lines.append(f"  samples      {summary['samples']}{lost}")
-    lines.append(f"  threshold    {summary['threshold_note']}")
+    lines.append(f"  threshold    {summary['threshold']:.3f} N·m ({summary['threshold_note']})")
     lines.append(f"  collisions   {summary['collisions_detected']} detected / "
                  f"{summary['collisions_applied']} applied")
     for c in summary['collisions']:
@@ -657,7 +528,8 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
 
     say(f'demo: scenario {sim.scenario.name} at {rate:g} Hz for {duration:.2f} s; preparing '
         f'the detector parameters')
-    setup = detector_setup(params, threshold, scenario=scenario, rate_hz=rate, seed=seed)
+    setup = detector_setup(params, threshold=threshold, scenario=scenario, rate_hz=rate,
+                           seed=seed)
     cfg = setup.config
     with DomainLease() as lease, _work_dir(log_dir) as tmp:
         domain = lease.domain_id
@@ -666,7 +538,8 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
         os.environ.setdefault('RMW_IMPLEMENTATION', env['RMW_IMPLEMENTATION'])
         params_file = write_ros_params(cfg, Path(tmp) / 'detector.yaml')
         say(f'demo: ROS domain {domain} (DDS on loopback only)')
-        say(f'demo: detector parameters {setup.source}; threshold {setup.threshold_note}')
+        say(f'demo: detector parameters {setup.source}; threshold {cfg.threshold:.3f} N·m '
+            f'({setup.threshold_note})')
 
         import rclpy
         from rclpy.context import Context
