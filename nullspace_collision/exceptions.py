@@ -89,5 +89,27 @@ class ConfigError(NullspaceCollisionError, ValueError):
     """A configuration file or parameter set is malformed (names the key and the value)."""
 
 
+class YamlFileError(ConfigError):
+    """A YAML file cannot be read, or is not valid YAML.
+
+    Attributes:
+        path: the file.
+        problem: what is wrong, as the message says it (``not valid YAML at line 2 (...)``).
+        detail: the reason alone (the system's or the parser's words).
+        readable: whether the file could be read (False: missing or unreadable).
+        missing: whether the file does not exist.
+    """
+
+    def __init__(self, path: Any, problem: str, detail: str, *, readable: bool = True,
+                 missing: bool = False) -> None:
+        self.path = path
+        self.problem = problem
+        self.detail = detail
+        self.readable = readable
+        self.missing = missing
+        msg = f'{path}: {problem}'
+        super().__init__(msg)
+
+
 class BagFormatError(NullspaceCollisionError):
     """A bag cannot be read: missing, not a bag, truncated or corrupt (says where)."""
