@@ -58,7 +58,8 @@ from .core.compensation import (
     TorqueEstimator,
 )
 from .core.model import RobotModel
-from .exceptions import ConfigError, NullspaceCollisionError
+from .exceptions import ConfigError, NullspaceCollisionError, YamlFileError
+from .values import is_number, load_yaml
 
 __all__ = [
     'FORMAT_VERSION',
@@ -142,8 +143,7 @@ def _numbers(source: str, key: str, value: Any, length: int | None, *, low: floa
         what += f' {">" if low_open else ">="} {low:g}'
     if unit:
         what += f' [{unit}]'
-    if not isinstance(value, list) or any(
-            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+    if not isinstance(value, list) or not all(is_number(v) for v in value):
         raise _fail(source, key, value, what)
     arr = np.array(value, dtype=float)
     if length is not None and arr.shape != (length,):
@@ -157,8 +157,7 @@ def _numbers(source: str, key: str, value: Any, length: int | None, *, low: floa
 
 
 def _integers(source: str, key: str, value: Any) -> NDArray[np.intp]:
-    if not isinstance(value, list) or any(
-            isinstance(v, bool) or not isinstance(v, int) for v in value):
+    if not isinstance(value, list) or not all(is_number(v, integer=True) for v in value):
         raise _fail(source, key, value, 'a list of integer column indices')
     return np.array(value, dtype=np.intp)
 
@@ -284,7 +283,7 @@ class CompensationParameters:
 def _parse(data: Any, source: str) -> CompensationParameters:
     top = _mapping(source, '', data, _TOP_KEYS)
     version = _required(source, top, 'format_version', 'format_version')
-    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
+    if not is_number(version, integer=True) or version != FORMAT_VERSION:
         raise _fail(source, 'format_version', version, f'{FORMAT_VERSION} (this reader\'s '
                     f'version; a newer file needs a newer nullspace_collision)')
     robot = _mapping(source, 'robot', _required(source, top, 'robot', 'robot'), _ROBOT_KEYS)
@@ -382,19 +381,17 @@ def load_compensation(path: str | Path) -> CompensationParameters:
     """
     file = Path(path)
     source = str(file)
+    return _parse(_load(file, 'the compensation parameters file'), source)
+
+
+def _load(file: Path, what: str) -> Any:
+    """Return the YAML content of ``file``; a missing one is ``<file>: <what> does not exist``."""
     try:
-        text = file.read_text(encoding='utf-8')
-    except FileNotFoundError as err:
-        raise ConfigError(f'{source}: the compensation parameters file does not exist') from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f'{source}: cannot be read ({err})') from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise ConfigError(f'{source}: not valid YAML{where}') from err
-    return _parse(data, source)
+        return load_yaml(file)
+    except YamlFileError as err:
+        if err.missing:
+            raise ConfigError(f'{file}: {what} does not exist') from err
+        raise
 
 
 def identified_overrides(path: str | Path, *, relative_to: str | Path | None = None
@@ -542,7 +539,7 @@ _SEGMENT_KEYS = ('start', 'end', 'mass', 'com')
 
 def _number(source: str, key: str, value: Any, low: float | None = None,
             unit: str = '') -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not is_number(value) or not math.isfinite(value):
         raise _fail(source, key, value, f'a number [{unit}]' if unit else 'a number')
     if low is not None and value < low:
         raise _fail(source, key, value, f'a number >= {low:g} [{unit}]')
@@ -571,15 +568,10 @@ def load_payloads(path: str | Path) -> tuple[PayloadSegment, ...]:
     """
     file = Path(path)
     source = str(file)
-    try:
-        data = yaml.safe_load(file.read_text(encoding='utf-8'))
-    except FileNotFoundError as err:
-        raise ConfigError(f'{source}: the payload file does not exist') from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{source}: not valid YAML') from err
+    data = _load(file, 'the payload file')
     top = _mapping(source, '', data, _PAYLOAD_KEYS)
     version = top.get('format_version')
-    if version != PAYLOAD_FORMAT_VERSION or isinstance(version, bool):
+    if not is_number(version) or version != PAYLOAD_FORMAT_VERSION:
         raise _fail(source, 'format_version', version, str(PAYLOAD_FORMAT_VERSION))
     frame = top.get('frame', 'link_eef')
     if not isinstance(frame, str) or not frame:

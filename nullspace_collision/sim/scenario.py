@@ -47,6 +47,7 @@ import pinocchio as pin
 
 from ..core.model import RobotModel
 from ..exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
+from ..values import is_number
 from .contact import Contact, ContactKind, Gauge
 from .fields import Fields, read_yaml
 from .motion import (
@@ -149,7 +150,7 @@ def check_rate(rate_hz: float, where: str = 'rate_hz') -> float:
         InvalidValue: otherwise.
     """
     expected = 'a rate in (0, 1000] Hz whose period is a whole number of nanoseconds'
-    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)):
+    if not is_number(rate_hz):
         raise InvalidValue(where, rate_hz, expected)
     rate = float(rate_hz)
     if not np.isfinite(rate) or rate <= 0.0 or rate > 1000.0:
@@ -294,7 +295,7 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
         f.fail('waypoints', raw, 'a mapping from command number to [x, y, z] [m]')
     waypoints: dict[int, FloatArray] = {}
     for key, value in raw.items():
-        if isinstance(key, bool) or not isinstance(key, int) or key < 1:
+        if not is_number(key, integer=True) or key < 1:
             f.fail(f'waypoints.{key}', key, 'a command number (integer >= 1) as the key')
         point = f.check_vector(f'waypoints.{key}', value, 3, low=-REACH, high=REACH, unit='m')
         waypoints[key] = point
@@ -302,7 +303,7 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
     if len(sequence) < 2:
         f.fail('sequence', sequence, 'at least two command numbers')
     for i, cmd in enumerate(sequence):
-        if isinstance(cmd, bool) or not isinstance(cmd, int) or cmd not in waypoints:
+        if not is_number(cmd, integer=True) or cmd not in waypoints:
             f.fail(f'sequence[{i}]', cmd, f'a waypoint number ({", ".join(map(str, waypoints))})')
     seed = _joint_vector(f, 'q_seed', f.raw('q_seed'), model)
     start_cmd = sequence[-1]

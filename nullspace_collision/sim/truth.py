@@ -52,6 +52,7 @@ import pinocchio as pin
 from ..core.compensation import FrictionParameters, sigmoid_friction
 from ..core.model import GRAVITY, RobotModel
 from ..exceptions import DimensionMismatch, InvalidValue
+from ..values import is_number
 from .share import config_path
 
 __all__ = [
@@ -315,7 +316,6 @@ def noise_levels(**values: float | bool) -> NoiseLevels:
             continue
         if name not in limits:
             raise InvalidValue('noise', name, f'one of {", ".join([*limits, "float32"])}')
-        number = float(value)
-        if not np.isfinite(number) or number < 0.0 or number > limits[name]:
+        if not is_number(value) or not (np.isfinite(value) and 0.0 <= value <= limits[name]):
             raise InvalidValue(f'noise.{name}', value, f'a value in [0, {limits[name]}]')
     return replace(DEFAULT_NOISE, **values)  # type: ignore[arg-type]
