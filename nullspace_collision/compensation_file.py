@@ -280,6 +280,53 @@ class CompensationParameters:
         return CompensationParameters(**values)
 
 
+def _friction(source: str, raw: Any, n: int) -> FrictionParameters:
+    fr = _mapping(source, 'friction', raw, _FRICTION_KEYS)
+    s = _numbers(source, 'friction.s', _required(source, fr, 's', 'friction.s'), n,
+                 low=0.0, unit='A')
+    alpha = _numbers(source, 'friction.alpha',
+                     _required(source, fr, 'alpha', 'friction.alpha'), n, low=0.0,
+                     unit='s/rad')
+    visc = _numbers(source, 'friction.viscous', fr.get('viscous', [0.0] * n), n, low=0.0,
+                    unit='N·m·s/rad')
+    return FrictionParameters.create(n, s, alpha, visc)
+
+
+def _gravity(source: str, raw: Any, n: int
+             ) -> tuple[GravityBasis | None, FloatArray | None, tuple[str, ...]]:
+    """Return the gravity basis, parameters and names of the ``gravity`` key (or none)."""
+    if raw is None:
+        return None, None, ()
+    gr = _mapping(source, 'gravity', raw, _GRAVITY_KEYS)
+    regressor = gr.get('regressor', REGRESSOR)
+    if regressor != REGRESSOR:
+        raise _fail(source, 'gravity.regressor', regressor, repr(REGRESSOR))
+    base = _integers(source, 'gravity.base_columns',
+                     _required(source, gr, 'base_columns', 'gravity.base_columns'))
+    dep = _integers(source, 'gravity.dependent_columns', gr.get('dependent_columns', []))
+    combo_raw = gr.get('combination', [])
+    if not isinstance(combo_raw, list) or any(not isinstance(row, list) for row in combo_raw):
+        raise _fail(source, 'gravity.combination', combo_raw,
+                    f'a {base.size} x {dep.size} list of lists of numbers')
+    rows = [_numbers(source, f'gravity.combination[{k}]', row, dep.size)
+            for k, row in enumerate(combo_raw)]
+    if len(rows) != base.size:
+        raise _fail(source, 'gravity.combination', combo_raw,
+                    f'{base.size} rows (one per base column) of {dep.size} numbers')
+    combination = np.array(rows, dtype=float).reshape(base.size, dep.size)
+    try:
+        basis = GravityBasis.create(n, base, dep, combination)
+    except NullspaceCollisionError as err:
+        raise ConfigError(f'{source}: key \'gravity\': {err}') from err
+    theta = _numbers(source, 'gravity.parameters',
+                     _required(source, gr, 'parameters', 'gravity.parameters'), base.size,
+                     unit='kg·m')
+    names_g = gr.get('names', [])
+    if not isinstance(names_g, list) or not all(isinstance(x, str) for x in names_g):
+        raise _fail(source, 'gravity.names', names_g, 'a list of strings')
+    return basis, theta, tuple(names_g)
+
+
 def _parse(data: Any, source: str) -> CompensationParameters:
     top = _mapping(source, '', data, _TOP_KEYS)
     version = _required(source, top, 'format_version', 'format_version')
@@ -311,49 +358,9 @@ def _parse(data: Any, source: str) -> CompensationParameters:
         raise _fail(source, 'torque_constants_identified', flags_raw, f'{n} true/false values')
     flags = np.array(flags_raw, dtype=bool)
     flags.setflags(write=False)
-    friction = None
-    if top.get('friction') is not None:
-        fr = _mapping(source, 'friction', top['friction'], _FRICTION_KEYS)
-        s = _numbers(source, 'friction.s', _required(source, fr, 's', 'friction.s'), n,
-                     low=0.0, unit='A')
-        alpha = _numbers(source, 'friction.alpha',
-                         _required(source, fr, 'alpha', 'friction.alpha'), n, low=0.0,
-                         unit='s/rad')
-        visc = _numbers(source, 'friction.viscous', fr.get('viscous', [0.0] * n), n, low=0.0,
-                        unit='N·m·s/rad')
-        friction = FrictionParameters.create(n, s, alpha, visc)
-    basis = None
-    theta = None
-    gravity_names: tuple[str, ...] = ()
-    if top.get('gravity') is not None:
-        gr = _mapping(source, 'gravity', top['gravity'], _GRAVITY_KEYS)
-        regressor = gr.get('regressor', REGRESSOR)
-        if regressor != REGRESSOR:
-            raise _fail(source, 'gravity.regressor', regressor, repr(REGRESSOR))
-        base = _integers(source, 'gravity.base_columns',
-                         _required(source, gr, 'base_columns', 'gravity.base_columns'))
-        dep = _integers(source, 'gravity.dependent_columns', gr.get('dependent_columns', []))
-        combo_raw = gr.get('combination', [])
-        if not isinstance(combo_raw, list) or any(not isinstance(row, list) for row in combo_raw):
-            raise _fail(source, 'gravity.combination', combo_raw,
-                        f'a {base.size} x {dep.size} list of lists of numbers')
-        rows = [_numbers(source, f'gravity.combination[{k}]', row, dep.size)
-                for k, row in enumerate(combo_raw)]
-        if len(rows) != base.size:
-            raise _fail(source, 'gravity.combination', combo_raw,
-                        f'{base.size} rows (one per base column) of {dep.size} numbers')
-        combination = np.array(rows, dtype=float).reshape(base.size, dep.size)
-        try:
-            basis = GravityBasis.create(n, base, dep, combination)
-        except NullspaceCollisionError as err:
-            raise ConfigError(f'{source}: key \'gravity\': {err}') from err
-        theta = _numbers(source, 'gravity.parameters',
-                         _required(source, gr, 'parameters', 'gravity.parameters'), base.size,
-                         unit='kg·m')
-        names_g = gr.get('names', [])
-        if not isinstance(names_g, list) or not all(isinstance(x, str) for x in names_g):
-            raise _fail(source, 'gravity.names', names_g, 'a list of strings')
-        gravity_names = tuple(names_g)
+    friction = _friction(source, top['friction'], n) if top.get('friction') is not None \
+        else None
+    basis, theta, gravity_names = _gravity(source, top.get('gravity'), n)
     statistics = top.get('statistics') or {}
     provenance = top.get('provenance') or {}
     for key, value in (('statistics', statistics), ('provenance', provenance)):
