@@ -1,47 +1,49 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The detector's configuration: one loader from YAML or ROS parameters to a frozen dataclass.
+"""The detector's configuration: every parameter declared once, one loader, one dataclass.
 
-Every parameter of the ``detector`` node is described once, in :data:`PARAMETERS` (type,
-default, unit, range, whether it may change while running); :meth:`DetectorConfig.from_mapping`
-validates a mapping of them in one place, whatever it came from (a ROS parameter set, a
-``--params-file`` YAML with ``/**: ros__parameters:``, or a plain YAML mapping), and
-:func:`build_pipeline` turns the result into the core objects. Bad values raise
-:class:`~nullspace_collision.exceptions.InvalidValue` or
+Each parameter of the ``detector`` node is declared once, in :data:`PARAMETERS` (name, type,
+default, unit and range, whether it may change while running, description). Everything else
+is derived from that declaration: the fields of the frozen :class:`DetectorConfig`, the
+checks of :func:`check_value`, the ROS parameter descriptors
+(:mod:`nullspace_collision.nodes.parameters`) and the README's table
+(:func:`parameter_table`; ``python -m nullspace_collision.config`` prints it).
+
+:meth:`DetectorConfig.from_mapping` validates a mapping of parameters in one place, whatever it
+came from (a ROS parameter set, a ``--params-file`` YAML with ``/**: ros__parameters:``, or a
+plain YAML mapping), and :func:`build_pipeline` turns the result into the core objects. Bad
+values raise :class:`~nullspace_collision.exceptions.InvalidValue` or
 :class:`~nullspace_collision.exceptions.ConfigError`, naming the parameter and the value.
 
-File parameters (``robot_description_file``, ``gravity_parameters``) accept an absolute path,
-``package://<package>/<path>``, ``~``, or a relative path: relative to the YAML file that
-names it, or, for ROS parameters, to the current directory and then to this package's
-``config`` directory (so ``xarm6.urdf`` is the shipped URDF). An empty
-``robot_description_file`` is the shipped ``config/xarm6.urdf``.
+File parameters (``robot_description_file``, ``gravity_parameters``) accept the forms of
+:func:`~nullspace_collision.package_files.resolve_file`. An empty ``robot_description_file``
+is the shipped ``config/xarm6.urdf``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from functools import cache
-import math
-import os
 from pathlib import Path
-import sys
-import tempfile
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-import yaml
 
 from .core.compensation import FrictionParameters, TorqueEstimator
 from .core.detector import (
+    DEBOUNCE_RANGE,
     DEFAULT_GAIN_LIMIT,
-    MAX_DEBOUNCE,
+    GAIN_LIMIT_RANGE,
+    THRESHOLD_RANGE,
     CollisionDetector,
     DetectionPipeline,
 )
 from .core.model import RobotModel
 from .core.nullspace import NullSpaceProjector, task_space_metric
 from .exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
+from .held_stderr import HeldStderr
+from .package_files import existing_file, package_root, resolve_file, shipped_urdf
+from .values import NumberRange, load_yaml
 
 __all__ = [
     'LIVE_PARAMETERS',
@@ -57,33 +59,38 @@ __all__ = [
     'config_fields',
     'load_detector_config',
     'package_root',
+    'parameter_table',
     'resolve_file',
     'shipped_urdf',
     'to_model_order',
     'unknown_parameters',
 ]
 
-PACKAGE = 'nullspace_collision'
 FloatArray = NDArray[np.float64]
 Kind = Literal['float', 'floats', 'int', 'bool', 'str', 'strs']
 
 #: ROS parameters every node has; accepted and ignored by the loader.
 ROS_STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
+_KIND_WORDS = {'float': 'a number', 'floats': 'a list of numbers', 'int': 'an integer',
+               'bool': 'true or false', 'str': 'a string', 'strs': 'a list of strings'}
+_KIND_TYPES: dict[str, Any] = {'float': float, 'floats': tuple[float, ...], 'int': int,
+                               'bool': bool, 'str': str, 'strs': tuple[str, ...]}
+
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One parameter of the detector: what the node declares and the loader checks.
+    """One parameter of the detector, declared once: what the node declares and the loader checks.
 
     Attributes:
         name: the parameter name (fixed by DESIGN.md).
         kind: ``float``, ``floats`` (a list), ``int``, ``bool``, ``str`` or ``strs``.
         default: the default value, as ROS would hold it.
-        description: one line for ``ros2 param describe``, with the unit.
+        description: one line for ``ros2 param describe`` and the README (without the
+            unit: :meth:`ros_description` adds it).
         live: whether it may change while the node runs (else read-only).
-        low, high: the accepted range of a number (``low_open``: ``> low`` instead of ``>=``).
+        number: the range and unit of a number (of each item of a list), for numeric kinds.
         choices: accepted strings, if limited.
-        unit: the unit of a number, for messages (``N·m``).
     """
 
     name: str
@@ -91,26 +98,33 @@ class ParameterSpec:
     default: Any
     description: str
     live: bool = False
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
+    number: NumberRange = NumberRange()
     choices: tuple[str, ...] = ()
-    unit: str = ''
+
+    @property
+    def unit(self) -> str:
+        """The unit of a number (``N·m``), or empty."""
+        return self.number.unit
+
+    def ros_description(self) -> str:
+        """Return the description with the unit, for the ROS parameter descriptor."""
+        return f'{self.description} [{self.unit}]' if self.unit else self.description
 
     def expected(self) -> str:
         """Return what a valid value looks like, for error messages."""
         if self.choices:
             return ' or '.join(repr(c) for c in self.choices)
-        words = {'float': 'a number', 'floats': 'a list of numbers', 'int': 'an integer',
-                 'bool': 'true or false', 'str': 'a string', 'strs': 'a list of strings'}
-        text = words[self.kind]
-        if self.low is not None:
-            text += f' {">" if self.low_open else ">="} {self.low:g}'
-        if self.high is not None:
-            text += f' and <= {self.high:g}'
-        if self.unit:
-            text += f' [{self.unit}]'
-        return text
+        if self.kind in ('float', 'int'):
+            return self.number.expected()
+        if self.kind == 'floats':
+            return 'a list of numbers' + self.number.expected()[len('a number'):]
+        return _KIND_WORDS[self.kind]
+
+    def python_type(self) -> Any:
+        """Return the type of the :class:`DetectorConfig` field (a Literal for choices)."""
+        if self.choices:
+            return Literal[self.choices]  # type: ignore[valid-type]
+        return _KIND_TYPES[self.kind]
 
 
 #: The paper's limited task space: the tool presses along base y.
@@ -126,7 +140,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('tip_frame', 'str', 'link_eef', 'frame carrying the TCP (xArm 6 flange: '
                   'link_eef)'),
     ParameterSpec('tcp_offset', 'floats', [0.0, 0.0, 0.0],
-                  'TCP position in tip_frame [m], 3 numbers', unit='m'),
+                  'TCP position in tip_frame, 3 numbers', number=NumberRange(unit='m')),
     ParameterSpec('joint_names', 'strs', list(DEFAULT_JOINT_NAMES),
                   'names of the arm joints in joint_states (matched by name; extra joints '
                   'are ignored); per-joint lists below follow this order'),
@@ -136,15 +150,14 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('task_frame', 'str', 'base', 'axes of task_directions: base (base-aligned) '
                   'or tool (TCP axes, rotating with the tool)', choices=('base', 'tool')),
     ParameterSpec('threshold', 'float', PAPER_THRESHOLD,
-                  'collision threshold sigma on ||tau_n|| [N*m] (paper: 1.2 x the largest '
-                  'collision-free norm)', live=True, low=0.0, high=1.0e4, low_open=True,
-                  unit='N·m'),
+                  'collision threshold sigma on the norm of tau_n (paper: 1.2 x the largest '
+                  'collision-free norm)', live=True, number=THRESHOLD_RANGE),
     ParameterSpec('effort_unit', 'str', 'torque', 'what joint_states.effort holds: current '
                   '[A] (times torque_constants) or torque [N*m]',
                   choices=('current', 'torque')),
     ParameterSpec('torque_constants', 'floats', [],
-                  'K_tau per joint [N*m/A] (needed for currents and for friction)', low=0.0,
-                  low_open=True, unit='N·m/A'),
+                  'K_tau per joint (needed for currents and for friction)',
+                  number=NumberRange(low=0.0, low_open=True, unit='N·m/A')),
     ParameterSpec('gravity_compensation', 'str', 'urdf', 'gravity model: urdf (the URDF '
                   'inertials), identified (gravity_parameters) or none',
                   choices=('urdf', 'identified', 'none')),
@@ -153,28 +166,28 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'also supplies the torque constants and the friction'),
     ParameterSpec('friction_compensation', 'bool', False,
                   'subtract the sigmoid friction K_tau S (1/(1+exp(-alpha dq)) - 1/2)'),
-    ParameterSpec('friction_s', 'floats', [], 'friction plateau S per joint [A]', low=0.0,
-                  unit='A'),
-    ParameterSpec('friction_alpha', 'floats', [], 'friction steepness alpha per joint [s/rad]',
-                  low=0.0, unit='s/rad'),
+    ParameterSpec('friction_s', 'floats', [], 'friction plateau S per joint',
+                  number=NumberRange(low=0.0, unit='A')),
+    ParameterSpec('friction_alpha', 'floats', [], 'friction steepness alpha per joint',
+                  number=NumberRange(low=0.0, unit='s/rad')),
     ParameterSpec('debounce_samples', 'int', 1,
                   'flag a collision after this many consecutive samples above the threshold',
-                  live=True, low=1, high=MAX_DEBOUNCE),
+                  live=True, number=DEBOUNCE_RANGE),
     ParameterSpec('latch', 'bool', False,
                   'hold a flagged collision until the ~/reset service is called', live=True),
     ParameterSpec('stale_timeout', 'float', 0.2,
-                  'input older than this is stale: ERROR diagnostic (and collision with '
-                  'fail_safe) [s]', live=True, low=0.0, high=3600.0, low_open=True,
-                  unit='s'),
+                  'no new valid input for longer than this is stale (a repeated stamp is not '
+                  'new): ERROR diagnostic (and collision with fail_safe)', live=True,
+                  number=NumberRange(low=0.0, high=3600.0, low_open=True, unit='s')),
     ParameterSpec('fail_safe', 'bool', True,
                   'publish collision true while the input is stale or invalid', live=True),
     ParameterSpec('gain_limit', 'float', DEFAULT_GAIN_LIMIT,
                   'projector gain above which a sample is degraded (near a singularity) and '
-                  'the threshold is scaled by gain / gain_limit [-]', live=True, low=1.0,
-                  high=1.0e6),
+                  'the threshold is scaled by gain / gain_limit', live=True,
+                  number=GAIN_LIMIT_RANGE),
     ParameterSpec('min_rate', 'float', 50.0,
-                  'input rate below which diagnostics warn [Hz] (0: never)', live=True,
-                  low=0.0, high=1.0e5, unit='Hz'),
+                  'input rate below which diagnostics warn (0: never)', live=True,
+                  number=NumberRange(low=0.0, high=1.0e5, unit='Hz')),
 )
 
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
@@ -183,95 +196,7 @@ SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
 LIVE_PARAMETERS = frozenset(spec.name for spec in PARAMETERS if spec.live)
 
 
-# -- files ---------------------------------------------------------------------------------
-@cache
-def package_root() -> Path:
-    """Return the directory that holds this package's ``config`` (source tree or share dir).
-
-    Looks beside the source tree (a checkout or an editable install), then in
-    ``<prefix>/share/nullspace_collision``, then asks ``ament_index_python`` (colcon).
-
-    Raises:
-        ConfigError: no candidate holds ``config/xarm6.urdf``.
-    """
-    candidates = [Path(__file__).resolve().parent.parent,
-                  Path(sys.prefix) / 'share' / PACKAGE]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory(PACKAGE)))
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    for root in candidates:
-        if (root / 'config' / 'xarm6.urdf').is_file():
-            return root
-    tried = ', '.join(str(c) for c in candidates)
-    raise ConfigError(f'{PACKAGE}: config/xarm6.urdf not found (looked in {tried})')
-
-
-def shipped_urdf() -> Path:
-    """Return the shipped xArm 6 URDF, ``config/xarm6.urdf``."""
-    return package_root() / 'config' / 'xarm6.urdf'
-
-
-def _package_share(package: str, parameter: str, value: str) -> Path:
-    if package == PACKAGE:
-        return package_root()
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory(package))
-    except (ImportError, LookupError, OSError, ValueError) as err:
-        raise InvalidValue(parameter, repr(value),
-                           f'a package:// URI of an installed package ({err})') from err
-
-
-def resolve_file(value: str, parameter: str, base_dir: Path | None = None) -> Path:
-    """Return the file a path parameter names (see the module docstring for the forms).
-
-    Args:
-        value: the parameter's value.
-        parameter: its name, for messages.
-        base_dir: directory of the YAML file that named it, or None for ROS parameters.
-
-    Returns:
-        An absolute path (not checked for existence).
-
-    Raises:
-        InvalidValue: a malformed ``package://`` URI or an unknown package.
-    """
-    if value.startswith('package://'):
-        package, _, rest = value[len('package://'):].partition('/')
-        if not package or not rest:
-            raise InvalidValue(parameter, repr(value), 'package://<package>/<path>')
-        return _package_share(package, parameter, value) / rest
-    path = Path(value).expanduser()
-    if path.is_absolute():
-        return path
-    if base_dir is not None:
-        return (base_dir / path).resolve()
-    here = Path.cwd() / path
-    if here.exists():
-        return here.resolve()
-    shipped = package_root() / 'config' / path
-    return shipped if shipped.exists() else here.resolve()
-
-
 # -- value checks --------------------------------------------------------------------------
-def _number(spec: ParameterSpec, value: Any, field: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (int, float, np.integer, np.floating)):
-        raise InvalidValue(field, repr(value), spec.expected())
-    out = float(value)
-    if not math.isfinite(out):
-        raise InvalidValue(field, out, f'a finite number ({spec.expected()})')
-    low_bad = spec.low is not None and (out <= spec.low if spec.low_open else out < spec.low)
-    high_bad = spec.high is not None and out > spec.high
-    if low_bad or high_bad:
-        raise InvalidValue(field, out, spec.expected())
-    return out
-
-
 def check_value(name: str, value: Any) -> Any:
     """Return ``value`` of parameter ``name`` checked and normalised (tuples for lists).
 
@@ -280,7 +205,8 @@ def check_value(name: str, value: Any) -> Any:
 
     Args:
         name: a parameter of :data:`PARAMETERS`.
-        value: the value as YAML or ROS gives it (ints are accepted for numbers).
+        value: the value as YAML or ROS gives it (ints are accepted for numbers, whole floats
+            for integers).
 
     Returns:
         ``float``, ``int``, ``bool``, ``str``, or a tuple of floats or strings.
@@ -295,25 +221,15 @@ def check_value(name: str, value: Any) -> Any:
         raise ConfigError(f'unknown parameter {name!r}; valid: {valid}')
     kind = spec.kind
     if kind == 'float':
-        return _number(spec, value, name)
+        return spec.number.check(name, value)
     if kind == 'int':
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            value = int(value)
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise InvalidValue(name, repr(value), spec.expected())
-        out = int(value)
-        if (spec.low is not None and out < spec.low) or (spec.high is not None
-                                                         and out > spec.high):
-            raise InvalidValue(name, out, spec.expected())
-        return out
+        return int(spec.number.check(name, value))
     if kind == 'bool':
         if not isinstance(value, (bool, np.bool_)):
             raise InvalidValue(name, repr(value), 'true or false')
         return bool(value)
     if kind == 'str':
-        if not isinstance(value, str):
-            raise InvalidValue(name, repr(value), spec.expected())
-        if spec.choices and value not in spec.choices:
+        if not isinstance(value, str) or (spec.choices and value not in spec.choices):
             raise InvalidValue(name, repr(value), spec.expected())
         return value
     if value is None:
@@ -325,65 +241,40 @@ def check_value(name: str, value: Any) -> Any:
         if not all(isinstance(v, str) for v in items):
             raise InvalidValue(name, items, 'a list of strings')
         return tuple(items)
-    out_list = []
-    for i, v in enumerate(items):
-        out_list.append(_number(spec, v, f'{name}[{i}]'))
-    return tuple(out_list)
+    return tuple(spec.number.check(f'{name}[{i}]', v) for i, v in enumerate(items))
 
 
 # -- the configuration ---------------------------------------------------------------------
-@dataclass(frozen=True)
+def _parameter_fields(cls: type) -> type:
+    """Give ``cls`` one field per parameter of :data:`PARAMETERS`; make it a frozen dataclass.
+
+    The fields, their types and the docstring's attribute list come from the declaration, so
+    a parameter is written once. ``source`` (where the values came from) is the last field.
+    """
+    annotations = {spec.name: spec.python_type() for spec in PARAMETERS}
+    annotations['source'] = str
+    cls.__annotations__ = annotations
+    cls.source = field(default='defaults', compare=False)  # type: ignore[attr-defined]
+    lines = [f'        {spec.name}: {spec.ros_description()}.' for spec in PARAMETERS]
+    lines.append('        source: where the values came from (a file, ``ROS parameters``...).')
+    cls.__doc__ = f'{cls.__doc__}\n    Attributes:\n' + '\n'.join(lines) + '\n'
+    return dataclass(frozen=True)(cls)
+
+
+@_parameter_fields
 class DetectorConfig:
-    """The detector's validated configuration (one field per parameter; see :data:`PARAMETERS`).
+    """The detector's validated configuration: one field per parameter of :data:`PARAMETERS`.
 
     Build it with :meth:`from_mapping` or :func:`load_detector_config`, never directly: those
-    validate. Per-joint lists follow ``joint_names``; paths are absolute.
-
-    Attributes:
-        robot_description_file: URDF [path].
-        tip_frame: frame carrying the TCP.
-        tcp_offset: TCP in ``tip_frame`` [m].
-        joint_names: arm joints as named in ``joint_states``.
-        task_directions: ``V`` flattened m×6 (empty: full task space).
-        task_frame: ``'base'`` or ``'tool'``.
-        threshold: ``sigma`` [N·m].
-        effort_unit: ``'current'`` or ``'torque'``.
-        torque_constants: ``K_tau`` [N·m/A] (empty: none).
-        gravity_compensation: ``'urdf'``, ``'identified'`` or ``'none'``.
-        gravity_parameters: identified parameters file (empty: none).
-        friction_compensation: subtract the sigmoid friction.
-        friction_s: ``S_i`` [A].
-        friction_alpha: ``alpha_i`` [s/rad].
-        debounce_samples: consecutive samples above the threshold to flag.
-        latch: hold a collision until reset.
-        stale_timeout: input age that counts as stale [s].
-        fail_safe: report collision while the input is stale or invalid.
-        gain_limit: projector gain above which samples are degraded [-].
-        min_rate: input rate below which diagnostics warn [Hz].
-        source: where the values came from (a file, ``ROS parameters``...).
+    validate. Per-joint lists follow ``joint_names``; paths are absolute. Lists are tuples.
     """
 
-    robot_description_file: str
-    tip_frame: str
-    tcp_offset: tuple[float, ...]
-    joint_names: tuple[str, ...]
-    task_directions: tuple[float, ...]
-    task_frame: Literal['base', 'tool']
-    threshold: float
-    effort_unit: Literal['current', 'torque']
-    torque_constants: tuple[float, ...]
-    gravity_compensation: Literal['urdf', 'identified', 'none']
-    gravity_parameters: str
-    friction_compensation: bool
-    friction_s: tuple[float, ...]
-    friction_alpha: tuple[float, ...]
-    debounce_samples: int
-    latch: bool
-    stale_timeout: float
-    fail_safe: bool
-    gain_limit: float
-    min_rate: float
-    source: str = field(default='defaults', compare=False)
+    if TYPE_CHECKING:  # the fields are made from PARAMETERS at import time
+        source: str
+
+        def __init__(self, **values: Any) -> None: ...
+
+        def __getattr__(self, name: str) -> Any: ...
 
     @classmethod
     def from_mapping(
@@ -429,16 +320,7 @@ class DetectorConfig:
             raise InvalidValue('tip_frame', "''", 'a frame name of the URDF')
         _check_directions(out['task_directions'], n)
         _check_efforts(out, n)
-        out['robot_description_file'] = _existing_file(
-            out['robot_description_file'] or str(shipped_urdf()), 'robot_description_file',
-            base_dir)
-        if out['gravity_compensation'] == 'identified':
-            if not out['gravity_parameters']:
-                raise InvalidValue('gravity_parameters', "''",
-                                   "a parameters file when gravity_compensation is "
-                                   "'identified'")
-            out['gravity_parameters'] = _existing_file(out['gravity_parameters'],
-                                                       'gravity_parameters', base_dir)
+        _check_files(out, base_dir)
         return cls(**out, source=source)
 
     @classmethod
@@ -560,12 +442,18 @@ def _check_efforts(out: dict[str, Any], n: int) -> None:
                                    f'friction_compensation is true')
 
 
-def _existing_file(value: str, parameter: str, base_dir: Path | None) -> str:
-    path = resolve_file(value, parameter, base_dir)
-    if not path.is_file():
-        reason = 'is not a file' if path.exists() else 'does not exist'
-        raise ConfigError(f'{parameter}: {value!r} {reason} (resolved to {str(path)!r})')
-    return str(path)
+
+def _check_files(out: dict[str, Any], base_dir: Path | None) -> None:
+    out['robot_description_file'] = existing_file(
+        out['robot_description_file'] or str(shipped_urdf()), 'robot_description_file',
+        base_dir)
+    if out['gravity_compensation'] == 'identified':
+        if not out['gravity_parameters']:
+            raise InvalidValue('gravity_parameters', "''",
+                               "a parameters file when gravity_compensation is "
+                               "'identified'")
+        out['gravity_parameters'] = existing_file(out['gravity_parameters'],
+                                                  'gravity_parameters', base_dir)
 
 
 # -- YAML ------------------------------------------------------------------------------------
@@ -599,17 +487,7 @@ def load_detector_config(path: str | Path, node_name: str = 'detector') -> Detec
         InvalidValue: a value out of its domain.
     """
     file = Path(path)
-    try:
-        text = file.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(f'{file}: cannot read ({err.strerror or err})') from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        problem = getattr(err, 'problem', None) or type(err).__name__
-        raise ConfigError(f'{file}: not valid YAML{where} ({problem})') from err
+    data = load_yaml(file)
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
@@ -631,37 +509,8 @@ def load_detector_config(path: str | Path, node_name: str = 'detector') -> Detec
     return DetectorConfig.from_mapping(values, source=str(file), base_dir=file.parent)
 
 
+
 # -- building the core objects ---------------------------------------------------------------
-class HeldStderr:
-    """Hold what native code (urdfdom, rcl) writes to file descriptor 2 while in the block.
-
-    A failure is then reported once, on one line of this package (urdfdom prints its parse
-    errors before pinocchio raises); on success what was held is written out after all, so
-    that nothing is hidden.
-
-    Attributes:
-        text: what was written while in the block (set on exit).
-    """
-
-    def __enter__(self) -> HeldStderr:
-        sys.stderr.flush()
-        self._saved = os.dup(2)
-        self._file = tempfile.TemporaryFile()
-        os.dup2(self._file.fileno(), 2)
-        self.text = ''
-        return self
-
-    def __exit__(self, kind: Any, error: Any, trace: Any) -> None:
-        sys.stderr.flush()
-        os.dup2(self._saved, 2)
-        os.close(self._saved)
-        self._file.seek(0)
-        self.text = self._file.read().decode('utf-8', errors='replace')
-        self._file.close()
-        if kind is None:
-            sys.stderr.write(self.text)
-
-
 def build_model(config: DetectorConfig) -> RobotModel:
     """Return the robot model of ``config``, its joints checked against ``joint_names``.
 
@@ -764,3 +613,41 @@ def build_pipeline(config: DetectorConfig, model: RobotModel | None = None) -> D
 def config_fields() -> tuple[str, ...]:
     """Return the names of :class:`DetectorConfig`'s parameter fields, in declaration order."""
     return tuple(f.name for f in fields(DetectorConfig) if f.name != 'source')
+
+
+# -- the README's table ------------------------------------------------------------------------
+def _markdown_default(spec: ParameterSpec) -> str:
+    value = spec.default
+    if isinstance(value, bool):
+        text = str(value).lower()
+    elif isinstance(value, float):
+        text = f'{value:g}'
+    elif isinstance(value, list):
+        text = '[' + ', '.join(f'{v:g}' if isinstance(v, float) else str(v)
+                               for v in value) + ']'
+    else:
+        text = str(value) if value != '' else "''"
+    return f'`{text}`'
+
+
+def parameter_table() -> str:
+    """Return the Markdown table of the detector's parameters, made from :data:`PARAMETERS`.
+
+    One row per parameter: name, default, unit, whether it may change live, the values
+    accepted and the description. The README holds this table between the comments
+    ``<!-- parameters:begin -->`` and ``<!-- parameters:end -->``; print it with
+    ``python -m nullspace_collision.config``.
+    """
+    rows = ['| parameter | default | unit | live | accepted | meaning |',
+            '| --- | --- | --- | --- | --- | --- |']
+    for spec in PARAMETERS:
+        accepted = spec.expected().replace(f' [{spec.unit}]', '') if spec.unit else \
+            spec.expected()
+        cells = [f'`{spec.name}`', _markdown_default(spec), spec.unit or '-',
+                 'yes' if spec.live else 'no', accepted, spec.description]
+        rows.append('| ' + ' | '.join(cell.replace('|', r'\|') for cell in cells) + ' |')
+    return '\n'.join(rows) + '\n'
+
+
+if __name__ == '__main__':
+    print(parameter_table(), end='')

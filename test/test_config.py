@@ -14,13 +14,21 @@ import yaml
 from nullspace_collision.config import (
     LIVE_PARAMETERS,
     PARAMETERS,
+    SPECS,
     DetectorConfig,
     build_model,
     build_pipeline,
     check_value,
     load_detector_config,
+    parameter_table,
     resolve_file,
     shipped_urdf,
+)
+from nullspace_collision.core.detector import (
+    DEBOUNCE_RANGE,
+    GAIN_LIMIT_RANGE,
+    THRESHOLD_RANGE,
+    CollisionDetector,
 )
 from nullspace_collision.exceptions import ConfigError, InvalidValue, NullspaceCollisionError
 
@@ -46,6 +54,50 @@ def test_parameter_table_matches_the_dataclass() -> None:
     assert {'threshold', 'task_directions', 'debounce_samples', 'latch'} <= LIVE_PARAMETERS
     assert 'robot_description_file' not in LIVE_PARAMETERS
     assert 'joint_names' not in LIVE_PARAMETERS
+
+
+def test_dataclass_is_derived_from_the_declaration() -> None:
+    """Each field's type and the docstring's attribute list come from PARAMETERS."""
+    hints = DetectorConfig.__annotations__
+    assert hints['threshold'] is float and hints['debounce_samples'] is int
+    assert hints['tcp_offset'] == tuple[float, ...]
+    assert hints['joint_names'] == tuple[str, ...]
+    assert hints['task_frame'].__args__ == ('base', 'tool')
+    doc = DetectorConfig.__doc__ or ''
+    for spec in PARAMETERS:
+        assert f'        {spec.name}: {spec.ros_description()}.' in doc
+    config = DetectorConfig.default()
+    assert [getattr(config, s.name) for s in PARAMETERS] == [
+        check_value(s.name, s.default) if s.name != 'robot_description_file'
+        else str(shipped_urdf()) for s in PARAMETERS]
+
+
+def test_detector_domains_are_declared_once() -> None:
+    """The parameters of the core detector take their domain from core, which checks it too."""
+    assert SPECS['threshold'].number is THRESHOLD_RANGE
+    assert SPECS['debounce_samples'].number is DEBOUNCE_RANGE
+    assert SPECS['gain_limit'].number is GAIN_LIMIT_RANGE
+    for value in (0.0, 1.0e5):
+        with pytest.raises(InvalidValue, match='^threshold') as by_config:
+            make(threshold=value)
+        with pytest.raises(InvalidValue, match='^threshold') as by_core:
+            CollisionDetector(value)
+        assert str(by_config.value) == str(by_core.value)
+
+
+def test_parameter_table_has_a_row_per_parameter() -> None:
+    """parameter_table() gives one Markdown row per parameter: default, unit, live, domain."""
+    lines = parameter_table().splitlines()
+    assert lines[0] == '| parameter | default | unit | live | accepted | meaning |'
+    rows = {line.split(' | ')[0].strip('| `'): line for line in lines[2:]}
+    assert list(rows) == [spec.name for spec in PARAMETERS]
+    assert rows['threshold'].startswith('| `threshold` | `7.2` | N·m | yes | a number > 0 '
+                                        'and <= 10000 | collision threshold')
+    assert rows['joint_names'].startswith('| `joint_names` | `[joint1, joint2, joint3, '
+                                          'joint4, joint5, joint6]` | - | no |')
+    assert "| `task_frame` | `base` | - | no | 'base' or 'tool' |" in rows['task_frame']
+    for line in lines[2:]:
+        assert line.count(' | ') == 5, line  # no stray | inside a cell
 
 
 def test_defaults_build_the_paper_pipeline() -> None:

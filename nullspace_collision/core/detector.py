@@ -36,12 +36,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import DimensionMismatch, InvalidValue
+from ..values import NumberRange
 from .compensation import TorqueEstimator
 from .model import RobotModel
 from .nullspace import NullSpaceProjector
 
 __all__ = [
+    'DEBOUNCE_RANGE',
     'DEFAULT_GAIN_LIMIT',
+    'GAIN_LIMIT_RANGE',
+    'MAX_DEBOUNCE',
+    'THRESHOLD_RANGE',
     'BatchResult',
     'CollisionDetector',
     'DetectionPipeline',
@@ -62,23 +67,22 @@ DEFAULT_GAIN_LIMIT = 5.0
 #: Largest ``debounce_samples`` accepted (10 s at 1 kHz).
 MAX_DEBOUNCE = 10_000
 
+#: The domains of the detector's settings, declared here once: the configuration's parameters
+#: (:data:`nullspace_collision.config.PARAMETERS`) take theirs from these.
+#: ``threshold`` sigma [N·m]: positive; above 1e4 N·m nothing the xArm 6 can apply counts.
+THRESHOLD_RANGE = NumberRange(low=0.0, high=1.0e4, low_open=True, unit='N·m')
+#: ``debounce_samples``: consecutive samples above the threshold before a flag.
+DEBOUNCE_RANGE = NumberRange(low=1, high=MAX_DEBOUNCE, integer=True)
+#: ``gain_limit`` [-]: a projector's gain is at least 1.
+GAIN_LIMIT_RANGE = NumberRange(low=1.0, high=1.0e6)
+
 
 def _check_threshold(value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise InvalidValue('threshold', repr(value), 'a positive number [N·m]')
-    out = float(value)
-    if not math.isfinite(out) or out <= 0.0:
-        raise InvalidValue('threshold', out, 'a positive finite number [N·m]')
-    return out
+    return THRESHOLD_RANGE.check('threshold', value)
 
 
 def _check_debounce(value: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InvalidValue('debounce_samples', repr(value), 'an integer >= 1')
-    out = int(value)
-    if not 1 <= out <= MAX_DEBOUNCE:
-        raise InvalidValue('debounce_samples', out, f'an integer in [1, {MAX_DEBOUNCE}]')
-    return out
+    return int(DEBOUNCE_RANGE.check('debounce_samples', value))
 
 
 def _check_latch(value: bool) -> bool:
@@ -88,12 +92,7 @@ def _check_latch(value: bool) -> bool:
 
 
 def _check_gain_limit(value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise InvalidValue('gain_limit', repr(value), 'a number >= 1')
-    out = float(value)
-    if not math.isfinite(out) or out < 1.0:
-        raise InvalidValue('gain_limit', out, 'a finite number >= 1 (a projector gain is >= 1)')
-    return out
+    return GAIN_LIMIT_RANGE.check('gain_limit', value)
 
 
 @dataclass(frozen=True)

@@ -143,15 +143,16 @@ def _descriptor(name: str) -> ParameterDescriptor:
     spec = SPECS[name]
     # Dynamic typing for every parameter: a value of the wrong type reaches the loader, whose
     # refusal names the parameter and the value (rclpy's own type check names neither).
-    descriptor = ParameterDescriptor(description=spec.description,
+    descriptor = ParameterDescriptor(description=spec.ros_description(),
                                      additional_constraints=spec.expected(),
                                      read_only=not spec.live, dynamic_typing=True)
-    if spec.kind == 'float' and spec.low is not None and spec.high is not None:
+    low, high = spec.number.low, spec.number.high
+    if spec.kind == 'float' and low is not None and high is not None:
         descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    if spec.kind == 'int' and spec.low is not None and spec.high is not None:
-        descriptor.integer_range = [IntegerRange(from_value=int(spec.low),
-                                                 to_value=int(spec.high), step=1)]
+            from_value=float(low), to_value=float(high), step=0.0)]
+    if spec.kind == 'int' and low is not None and high is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(low),
+                                                 to_value=int(high), step=1)]
     return descriptor
 
 
