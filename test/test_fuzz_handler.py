@@ -118,7 +118,7 @@ def check_good_message_after(node: DetectorNode) -> None:
     msg = arm_message(ARM, Q0, np.zeros(6), effort, 2**31 * 10**9 - 1)
     node.on_joint_state(msg, None)
     assert node.counts['processed'] == before + 1
-    result = node._last_result
+    result = node.last_result
     assert result is not None and result.norm < 1e-9 and not result.collision
 
 

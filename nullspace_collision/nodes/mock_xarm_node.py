@@ -68,10 +68,11 @@ from std_msgs.msg import Bool, Int32
 
 from ..exceptions import InvalidValue, NullspaceCollisionError
 from ..sim import EPOCH_NS, SimSample, Simulator
+from ..values import is_number
 from .conversions import ns_to_stamp
-from .detector_node import init_ros
 from .overrides import parameter_overrides
 from .spinning import spin_until
+from .startup import init_ros
 
 __all__ = ['NODE_NAME', 'MockSettings', 'MockXarmNode', 'main', 'read_mock_settings']
 
@@ -129,12 +130,11 @@ class MockSettings:
             raise InvalidValue('scenario', repr(scenario),
                                'a shipped scenario name (paper_u_cycle...) or a YAML file')
         rate = get['rate_hz']
-        if isinstance(rate, bool) or not isinstance(rate, int | float) or not (
-                rate == 0.0 or 0.0 < rate <= 1000.0):
+        if not is_number(rate) or not (rate == 0.0 or 0.0 < rate <= 1000.0):
             raise InvalidValue('rate_hz', repr(rate),
                                'a rate in (0, 1000] Hz, or 0 for the scenario\'s own')
         seed = get['seed']
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        if not is_number(seed, integer=True) or seed < 0:
             raise InvalidValue('seed', repr(seed), 'a non-negative integer')
         for name in ('loop', 'noise'):
             if not isinstance(get[name], bool):
@@ -143,7 +143,7 @@ class MockSettings:
         if start not in ('now', 'epoch'):
             raise InvalidValue('start_time', repr(start), "'now' or 'epoch'")
         wait = get['wait_for_subscribers']
-        if isinstance(wait, bool) or not isinstance(wait, int) or not 0 <= wait <= 1000:
+        if not is_number(wait, integer=True) or not 0 <= wait <= 1000:
             raise InvalidValue('wait_for_subscribers', repr(wait),
                                'an integer in [0, 1000]')
         return cls(scenario=scenario.strip(), rate_hz=float(rate), seed=int(seed),

@@ -1,0 +1,259 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The detector's work on ``joint_states``: check, batch, run the pipeline, publish.
+
+:class:`SampleProcessor` takes the messages one executor callback collected, reads and checks
+each (:class:`~nullspace_collision.nodes.conversions.JointStateReader`), runs the valid ones
+through the :class:`~nullspace_collision.core.detector.DetectionPipeline` in runs (one
+vectorised call for a backlog) and publishes every result with its input's stamp on
+:class:`DetectorOutputs`. What it sees goes to the shared
+:class:`~nullspace_collision.nodes.input_health.InputHealth`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import math
+import time
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64
+
+from ..config import DetectorConfig
+from ..core.compensation import VelocityEstimator
+from ..core.detector import DetectionPipeline, StepResult
+from ..exceptions import NullspaceCollisionError
+from .conversions import JointSample, JointStateReader, JointStateWriter
+from .input_health import InputHealth
+
+__all__ = ['OUTPUT_DEPTH', 'DetectorOutputs', 'LatencyStats', 'SampleProcessor']
+
+#: Output queues (reliable): a backlog taken at once is published as a burst of up to
+#: ``MAX_BATCH`` messages per topic; a shallower writer history would overwrite outputs
+#: before a subscriber acknowledged them.
+OUTPUT_DEPTH = 1000
+#: Processing times kept for the running p50/p99.
+LATENCY_WINDOW = 2048
+#: Time constant of the velocity estimate used when messages carry no velocity [s].
+VELOCITY_TIME_CONSTANT = 0.01
+
+Run = list[tuple[JointState, JointSample, np.ndarray]]
+
+
+class LatencyStats:
+    """A running window of processing times, summarised as p50/p99 [µs]."""
+
+    def __init__(self, window: int = LATENCY_WINDOW) -> None:
+        self._values = np.zeros(window)
+        self._count = 0
+
+    def add(self, seconds: float, count: int = 1) -> None:
+        """Record ``count`` processing times of ``seconds`` each [s]."""
+        for _ in range(count):
+            self._values[self._count % self._values.shape[0]] = seconds
+            self._count += 1
+
+    def percentiles(self) -> tuple[float, float]:
+        """Return (p50, p99) [µs] of the window (NaN before the first sample)."""
+        filled = min(self._count, self._values.shape[0])
+        if filled == 0:
+            return math.nan, math.nan
+        p50, p99 = np.percentile(self._values[:filled], [50.0, 99.0]) * 1e6
+        return float(p50), float(p99)
+
+
+class DetectorOutputs:
+    """The detector's output topics, each result published with its input's stamp.
+
+    ``~/collision`` (Bool), ``~/null_space_torque_norm`` (Float64), ``~/null_space_torque`` and
+    ``~/external_torque`` (JointState, values in ``effort``), all reliable.
+
+    Args:
+        node: the node that owns the publishers.
+        joint_names: the joints of the torque messages.
+    """
+
+    def __init__(self, node: Node, joint_names: Sequence[str]) -> None:
+        self.collision = node.create_publisher(Bool, '~/collision', OUTPUT_DEPTH)
+        self.norm = node.create_publisher(Float64, '~/null_space_torque_norm', OUTPUT_DEPTH)
+        self.tau_n = node.create_publisher(JointState, '~/null_space_torque', OUTPUT_DEPTH)
+        self.tau_ext = node.create_publisher(JointState, '~/external_torque', OUTPUT_DEPTH)
+        self._tau_n = JointStateWriter(joint_names)
+        self._tau_ext = JointStateWriter(joint_names)
+        self._bool = Bool()
+        self._float = Float64()
+        #: collisions published because the input was stale or invalid.
+        self.fail_safe_sent = 0
+
+    def publish(self, msg: JointState, collision: bool, norm: float, tau_n: np.ndarray,
+                tau_ext: np.ndarray) -> None:
+        """Publish one result, stamped and framed as the input ``msg``."""
+        stamp = msg.header.stamp
+        frame = msg.header.frame_id
+        self._bool.data = bool(collision)
+        self.collision.publish(self._bool)
+        self._float.data = float(norm)
+        self.norm.publish(self._float)
+        self.tau_n.publish(self._tau_n.fill(stamp, tau_n, frame))
+        self.tau_ext.publish(self._tau_ext.fill(stamp, tau_ext, frame))
+
+    def fail_safe(self) -> None:
+        """Publish ``~/collision`` true: the input cannot vouch for the arm."""
+        self._bool.data = True
+        self.collision.publish(self._bool)
+        self.fail_safe_sent += 1
+
+
+class SampleProcessor:
+    """Checks, processes and publishes the ``joint_states`` one callback collected.
+
+    Never raises on bad input: a refused message is counted in ``health`` and, with
+    ``fail_safe``, answered with a collision; an unexpected exception goes to
+    ``internal_error`` (which logs it and calls :meth:`reject`).
+
+    Args:
+        config: the configuration in use (replace :attr:`config` on a live change).
+        pipeline: the detection engine.
+        reader: checks and converts a message to a sample in model joint order.
+        health: the input's health, updated with what arrives.
+        outputs: where the results go.
+        logger: the node's logger (``info(text, throttle_duration_sec=...)``).
+        internal_error: called with (what, exception) on an unexpected exception.
+    """
+
+    def __init__(self, config: DetectorConfig, pipeline: DetectionPipeline,
+                 reader: JointStateReader, health: InputHealth, outputs: DetectorOutputs,
+                 logger: Any, internal_error: Callable[[str, Exception], None]) -> None:
+        self.config = config
+        self.pipeline = pipeline
+        self.health = health
+        self.outputs = outputs
+        self.latency = LatencyStats()
+        self.velocity_estimator = VelocityEstimator(pipeline.n, VELOCITY_TIME_CONSTANT)
+        #: where the last sample's velocity came from, for the diagnostics.
+        self.velocity_source = 'n/a'
+        #: samples whose velocity was estimated from positions.
+        self.estimated_velocity = 0
+        #: the most messages taken in one callback.
+        self.largest_batch = 0
+        #: the pipeline's result for the last valid sample, or None.
+        self.last_result: StepResult | None = None
+        self._reader = reader
+        self._logger = logger
+        self._internal_error = internal_error
+        self._zeros = np.zeros(pipeline.n)
+        self._zeros.setflags(write=False)
+
+    def reset(self) -> None:
+        """Forget the decision state, the velocity estimate and the last result."""
+        self.pipeline.reset()
+        self.velocity_estimator.reset()
+        self.last_result = None
+
+    def take(self, batch: Sequence[tuple[JointState, Any]], now: float) -> None:
+        """Check, process and publish ``batch`` (message, rmw info) in order; never raises.
+
+        Valid messages are processed in runs between invalid ones, so the outputs keep the
+        order of the inputs.
+        """
+        self.largest_batch = max(self.largest_batch, len(batch))
+        start = time.perf_counter()
+        run: Run = []
+        for item, item_info in batch:
+            self.health.received += 1
+            self.health.track_sequence(item_info, now)
+            try:
+                sample = self._reader.read(item)
+                if self.health.note_stamp(sample.stamp_ns, now):
+                    self.velocity_estimator.reset()
+                dq = self._sample_velocity(sample)
+            except NullspaceCollisionError as err:
+                start = self._flush(run, start)
+                run = []
+                self.reject(str(err), getattr(err, 'field', ''))
+                continue
+            run.append((item, sample, dq))
+        self._flush(run, start)
+
+    def reject(self, reason: str, field: str = '') -> None:
+        """Count a refused message and, with ``fail_safe``, publish a collision."""
+        self.health.reject(reason, field)
+        if self.config.fail_safe:
+            self.outputs.fail_safe()
+
+    def _sample_velocity(self, sample: JointSample) -> np.ndarray:
+        """Return the sample's velocity [rad/s]: the message's, estimated, or unused zeros."""
+        if sample.dq is not None:
+            self.velocity_source = 'joint_states'
+            return sample.dq
+        if not self.config.friction_compensation:
+            self.velocity_source = 'not used (no friction compensation)'
+            return self._zeros
+        if self.velocity_source != 'estimated from positions':
+            self._logger.info('joint_states carry no velocity: estimating it from the '
+                              'positions for the friction compensation',
+                              throttle_duration_sec=10.0)
+        self.velocity_source = 'estimated from positions'
+        self.estimated_velocity += 1
+        estimator = self.velocity_estimator
+        try:
+            return estimator.update(sample.stamp_ns, sample.q)
+        except NullspaceCollisionError:  # a stamp that does not increase: start again
+            estimator.reset()
+            return estimator.update(sample.stamp_ns, sample.q)
+
+    def _flush(self, run: Run, start: float) -> float:
+        """Process and publish a run of valid samples in order; return the time it ended."""
+        if not run:
+            return start
+        fail_safe = self.config.fail_safe and self.health.is_stale(
+            time.monotonic(), self.config.stale_timeout)
+        if len(run) == 1:
+            if not self._step(run[0], fail_safe):
+                return time.perf_counter()
+        elif not self._process(run, fail_safe):  # isolate the bad sample: one at a time
+            end = start
+            for item in run:
+                end = self._flush([item], end)
+            return end
+        if fail_safe:
+            self.outputs.fail_safe_sent += len(run)
+        self.health.accept(len(run))
+        end = time.perf_counter()
+        self.latency.add((end - start) / len(run), len(run))
+        return end
+
+    def _step(self, item: tuple[JointState, JointSample, np.ndarray], fail_safe: bool) -> bool:
+        msg, sample, dq = item
+        try:
+            # read() was asked for efforts (require_effort), so they are there.
+            result = self.pipeline.step(sample.q, dq, sample.effort)
+        except Exception as err:  # a bad value must not stop the monitoring
+            if isinstance(err, NullspaceCollisionError):
+                self.reject(str(err), getattr(err, 'field', ''))
+            else:
+                self._internal_error('a joint_states message', err)
+            return False
+        self.outputs.publish(msg, result.collision or fail_safe, result.norm, result.tau_n,
+                             result.tau_ext)
+        self.last_result = result
+        return True
+
+    def _process(self, run: Run, fail_safe: bool) -> bool:
+        try:
+            batch = self.pipeline.process(
+                np.array([s.q for _, s, _ in run]), np.array([dq for _, _, dq in run]),
+                np.array([s.effort for _, s, _ in run]))
+        except Exception:  # the caller retries one sample at a time
+            return False
+        for k, (msg, _, _) in enumerate(run):
+            self.outputs.publish(msg, bool(batch.collision[k]) or fail_safe,
+                                 float(batch.norm[k]), batch.tau_n[k], batch.tau_ext[k])
+        last = len(run) - 1
+        self.last_result = StepResult(
+            tau_ext=batch.tau_ext[last], tau_n=batch.tau_n[last], norm=float(batch.norm[last]),
+            gain=float(batch.gain[last]), degraded=bool(batch.degraded[last]),
+            threshold=float(batch.threshold[last]), collision=bool(batch.collision[last]))
+        return True

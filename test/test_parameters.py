@@ -1,0 +1,36 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Tests of nodes/parameters.py: ROS descriptors and live changes derived from the declaration."""
+
+from __future__ import annotations
+
+from rclpy.parameter import Parameter
+
+from nullspace_collision.config import PARAMETERS, SPECS
+from nullspace_collision.nodes.parameters import descriptor, live_changes
+
+
+def test_descriptors_follow_the_declaration() -> None:
+    """Each descriptor: the description with its unit, the domain, read_only unless live."""
+    for spec in PARAMETERS:
+        d = descriptor(spec)
+        assert d.description == spec.ros_description()
+        assert d.additional_constraints == spec.expected()
+        assert d.read_only is (not spec.live) and d.dynamic_typing
+    threshold = descriptor(SPECS['threshold'])
+    assert threshold.description.endswith('[N·m]')
+    (span,) = threshold.floating_point_range
+    assert (span.from_value, span.to_value) == (0.0, 1.0e4)
+    (steps,) = descriptor(SPECS['debounce_samples']).integer_range
+    assert (steps.from_value, steps.to_value, steps.step) == (1, 10_000, 1)
+    assert not descriptor(SPECS['tcp_offset']).floating_point_range
+
+
+def test_live_changes() -> None:
+    """Live parameters pass through, others of the node are refused, foreign ones are left."""
+    changes = live_changes([Parameter('threshold', value=3.0),
+                            Parameter('task_directions', value=None),
+                            Parameter('use_sim_time', value=False)])
+    assert changes == {'threshold': 3.0, 'task_directions': []}
+    refused = live_changes([Parameter('threshold', value=3.0),
+                            Parameter('joint_names', value=['a'])])
+    assert refused == 'joint_names is read-only: restart the node to change it'
