@@ -265,8 +265,9 @@ class DetectorNode(Node):
         ``SingleThreadedExecutor`` and ``rclpy.wait_for_message`` call
         ``subscription.handle.take_message`` as this does. Measured on the 2-core VM (1000
         JointStates queued on a reliable subscription, ``SingleThreadedExecutor``, three
-        runs): 350-410 µs per message with one executor callback each, 19-38 µs with one
-        callback that takes the rest this way.
+        runs each): one executor callback per message cost 171-174 µs per message at a
+        load average of 1.9 (350-410 µs beside a test run), one callback that takes the rest
+        this way 20-64 µs (19-38 µs).
         """
         taken: list[tuple[JointState, Any]] = []
         handle = self.subscription.handle
