@@ -58,7 +58,8 @@ from .core.compensation import (
     TorqueEstimator,
 )
 from .core.model import RobotModel
-from .exceptions import ConfigError, NullspaceCollisionError
+from .exceptions import ConfigError, NullspaceCollisionError, YamlFileError
+from .values import is_number, load_yaml
 
 __all__ = [
     'FORMAT_VERSION',
@@ -142,8 +143,7 @@ def _numbers(source: str, key: str, value: Any, length: int | None, *, low: floa
         what += f' {">" if low_open else ">="} {low:g}'
     if unit:
         what += f' [{unit}]'
-    if not isinstance(value, list) or any(
-            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+    if not isinstance(value, list) or not all(is_number(v) for v in value):
         raise _fail(source, key, value, what)
     arr = np.array(value, dtype=float)
     if length is not None and arr.shape != (length,):
@@ -157,8 +157,7 @@ def _numbers(source: str, key: str, value: Any, length: int | None, *, low: floa
 
 
 def _integers(source: str, key: str, value: Any) -> NDArray[np.intp]:
-    if not isinstance(value, list) or any(
-            isinstance(v, bool) or not isinstance(v, int) for v in value):
+    if not isinstance(value, list) or not all(is_number(v, integer=True) for v in value):
         raise _fail(source, key, value, 'a list of integer column indices')
     return np.array(value, dtype=np.intp)
 
@@ -281,10 +280,57 @@ class CompensationParameters:
         return CompensationParameters(**values)
 
 
+def _friction(source: str, raw: Any, n: int) -> FrictionParameters:
+    fr = _mapping(source, 'friction', raw, _FRICTION_KEYS)
+    s = _numbers(source, 'friction.s', _required(source, fr, 's', 'friction.s'), n,
+                 low=0.0, unit='A')
+    alpha = _numbers(source, 'friction.alpha',
+                     _required(source, fr, 'alpha', 'friction.alpha'), n, low=0.0,
+                     unit='s/rad')
+    visc = _numbers(source, 'friction.viscous', fr.get('viscous', [0.0] * n), n, low=0.0,
+                    unit='N·m·s/rad')
+    return FrictionParameters.create(n, s, alpha, visc)
+
+
+def _gravity(source: str, raw: Any, n: int
+             ) -> tuple[GravityBasis | None, FloatArray | None, tuple[str, ...]]:
+    """Return the gravity basis, parameters and names of the ``gravity`` key (or none)."""
+    if raw is None:
+        return None, None, ()
+    gr = _mapping(source, 'gravity', raw, _GRAVITY_KEYS)
+    regressor = gr.get('regressor', REGRESSOR)
+    if regressor != REGRESSOR:
+        raise _fail(source, 'gravity.regressor', regressor, repr(REGRESSOR))
+    base = _integers(source, 'gravity.base_columns',
+                     _required(source, gr, 'base_columns', 'gravity.base_columns'))
+    dep = _integers(source, 'gravity.dependent_columns', gr.get('dependent_columns', []))
+    combo_raw = gr.get('combination', [])
+    if not isinstance(combo_raw, list) or any(not isinstance(row, list) for row in combo_raw):
+        raise _fail(source, 'gravity.combination', combo_raw,
+                    f'a {base.size} x {dep.size} list of lists of numbers')
+    rows = [_numbers(source, f'gravity.combination[{k}]', row, dep.size)
+            for k, row in enumerate(combo_raw)]
+    if len(rows) != base.size:
+        raise _fail(source, 'gravity.combination', combo_raw,
+                    f'{base.size} rows (one per base column) of {dep.size} numbers')
+    combination = np.array(rows, dtype=float).reshape(base.size, dep.size)
+    try:
+        basis = GravityBasis.create(n, base, dep, combination)
+    except NullspaceCollisionError as err:
+        raise ConfigError(f'{source}: key \'gravity\': {err}') from err
+    theta = _numbers(source, 'gravity.parameters',
+                     _required(source, gr, 'parameters', 'gravity.parameters'), base.size,
+                     unit='kg·m')
+    names_g = gr.get('names', [])
+    if not isinstance(names_g, list) or not all(isinstance(x, str) for x in names_g):
+        raise _fail(source, 'gravity.names', names_g, 'a list of strings')
+    return basis, theta, tuple(names_g)
+
+
 def _parse(data: Any, source: str) -> CompensationParameters:
     top = _mapping(source, '', data, _TOP_KEYS)
     version = _required(source, top, 'format_version', 'format_version')
-    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
+    if not is_number(version, integer=True) or version != FORMAT_VERSION:
         raise _fail(source, 'format_version', version, f'{FORMAT_VERSION} (this reader\'s '
                     f'version; a newer file needs a newer nullspace_collision)')
     robot = _mapping(source, 'robot', _required(source, top, 'robot', 'robot'), _ROBOT_KEYS)
@@ -312,49 +358,9 @@ def _parse(data: Any, source: str) -> CompensationParameters:
         raise _fail(source, 'torque_constants_identified', flags_raw, f'{n} true/false values')
     flags = np.array(flags_raw, dtype=bool)
     flags.setflags(write=False)
-    friction = None
-    if top.get('friction') is not None:
-        fr = _mapping(source, 'friction', top['friction'], _FRICTION_KEYS)
-        s = _numbers(source, 'friction.s', _required(source, fr, 's', 'friction.s'), n,
-                     low=0.0, unit='A')
-        alpha = _numbers(source, 'friction.alpha',
-                         _required(source, fr, 'alpha', 'friction.alpha'), n, low=0.0,
-                         unit='s/rad')
-        visc = _numbers(source, 'friction.viscous', fr.get('viscous', [0.0] * n), n, low=0.0,
-                        unit='N·m·s/rad')
-        friction = FrictionParameters.create(n, s, alpha, visc)
-    basis = None
-    theta = None
-    gravity_names: tuple[str, ...] = ()
-    if top.get('gravity') is not None:
-        gr = _mapping(source, 'gravity', top['gravity'], _GRAVITY_KEYS)
-        regressor = gr.get('regressor', REGRESSOR)
-        if regressor != REGRESSOR:
-            raise _fail(source, 'gravity.regressor', regressor, repr(REGRESSOR))
-        base = _integers(source, 'gravity.base_columns',
-                         _required(source, gr, 'base_columns', 'gravity.base_columns'))
-        dep = _integers(source, 'gravity.dependent_columns', gr.get('dependent_columns', []))
-        combo_raw = gr.get('combination', [])
-        if not isinstance(combo_raw, list) or any(not isinstance(row, list) for row in combo_raw):
-            raise _fail(source, 'gravity.combination', combo_raw,
-                        f'a {base.size} x {dep.size} list of lists of numbers')
-        rows = [_numbers(source, f'gravity.combination[{k}]', row, dep.size)
-                for k, row in enumerate(combo_raw)]
-        if len(rows) != base.size:
-            raise _fail(source, 'gravity.combination', combo_raw,
-                        f'{base.size} rows (one per base column) of {dep.size} numbers')
-        combination = np.array(rows, dtype=float).reshape(base.size, dep.size)
-        try:
-            basis = GravityBasis.create(n, base, dep, combination)
-        except NullspaceCollisionError as err:
-            raise ConfigError(f'{source}: key \'gravity\': {err}') from err
-        theta = _numbers(source, 'gravity.parameters',
-                         _required(source, gr, 'parameters', 'gravity.parameters'), base.size,
-                         unit='kg·m')
-        names_g = gr.get('names', [])
-        if not isinstance(names_g, list) or not all(isinstance(x, str) for x in names_g):
-            raise _fail(source, 'gravity.names', names_g, 'a list of strings')
-        gravity_names = tuple(names_g)
+    friction = _friction(source, top['friction'], n) if top.get('friction') is not None \
+        else None
+    basis, theta, gravity_names = _gravity(source, top.get('gravity'), n)
     statistics = top.get('statistics') or {}
     provenance = top.get('provenance') or {}
     for key, value in (('statistics', statistics), ('provenance', provenance)):
@@ -382,19 +388,17 @@ def load_compensation(path: str | Path) -> CompensationParameters:
     """
     file = Path(path)
     source = str(file)
+    return _parse(_load(file, 'the compensation parameters file'), source)
+
+
+def _load(file: Path, what: str) -> Any:
+    """Return the YAML content of ``file``; a missing one is ``<file>: <what> does not exist``."""
     try:
-        text = file.read_text(encoding='utf-8')
-    except FileNotFoundError as err:
-        raise ConfigError(f'{source}: the compensation parameters file does not exist') from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f'{source}: cannot be read ({err})') from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise ConfigError(f'{source}: not valid YAML{where}') from err
-    return _parse(data, source)
+        return load_yaml(file)
+    except YamlFileError as err:
+        if err.missing:
+            raise ConfigError(f'{file}: {what} does not exist') from err
+        raise
 
 
 def identified_overrides(path: str | Path, *, relative_to: str | Path | None = None
@@ -542,7 +546,7 @@ _SEGMENT_KEYS = ('start', 'end', 'mass', 'com')
 
 def _number(source: str, key: str, value: Any, low: float | None = None,
             unit: str = '') -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not is_number(value) or not math.isfinite(value):
         raise _fail(source, key, value, f'a number [{unit}]' if unit else 'a number')
     if low is not None and value < low:
         raise _fail(source, key, value, f'a number >= {low:g} [{unit}]')
@@ -571,15 +575,10 @@ def load_payloads(path: str | Path) -> tuple[PayloadSegment, ...]:
     """
     file = Path(path)
     source = str(file)
-    try:
-        data = yaml.safe_load(file.read_text(encoding='utf-8'))
-    except FileNotFoundError as err:
-        raise ConfigError(f'{source}: the payload file does not exist') from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{source}: not valid YAML') from err
+    data = _load(file, 'the payload file')
     top = _mapping(source, '', data, _PAYLOAD_KEYS)
     version = top.get('format_version')
-    if version != PAYLOAD_FORMAT_VERSION or isinstance(version, bool):
+    if not is_number(version) or version != PAYLOAD_FORMAT_VERSION:
         raise _fail(source, 'format_version', version, str(PAYLOAD_FORMAT_VERSION))
     frame = top.get('frame', 'link_eef')
     if not isinstance(frame, str) or not frame:
