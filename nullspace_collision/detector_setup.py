@@ -22,6 +22,8 @@ import yaml
 
 from .config import DetectorConfig, load_detector_config, package_root
 from .core.detector import PAPER_SAFETY_FACTOR
+from .exceptions import ConfigError
+from .values import load_yaml
 
 __all__ = [
     'CALIBRATION_SCENARIO',
@@ -66,8 +68,8 @@ def mock_parameters_file() -> Path:
 def sets_threshold(path: str | Path) -> bool:
     """Return whether a parameters file sets ``threshold`` anywhere (False if unreadable)."""
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        data = load_yaml(path)
+    except ConfigError:
         return False  # loading the file reports why
 
     def walk(node: Any) -> bool:
