@@ -20,9 +20,9 @@ def test_docs_table_is_the_declaration() -> None:
     """The table between the parameter markers of the docs page equals parameter_table()."""
     text = PAGE.read_text(encoding='utf-8')
     if BEGIN not in text or END not in text or text.index(BEGIN) > text.index(END):
-        pytest.fail(f'docs/parameters_and_topics.md has no parameter table between the lines {BEGIN!r} and '
-                    f'{END!r}: put those two lines around the table and the output of '
-                    f'`{COMMAND}` between them')
+        pytest.fail(f'docs/parameters_and_topics.md has no parameter table between the lines '
+                    f'{BEGIN!r} and {END!r}: put those two lines around the table and '
+                    f'the output of `{COMMAND}` between them')
     inside = text[text.index(BEGIN) + len(BEGIN):text.index(END)].strip('\n') + '\n'
     expected = parameter_table()
     if inside != expected:
