@@ -31,7 +31,7 @@ sample).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -360,9 +360,8 @@ def run_engine(pipeline: DetectionPipeline, recording: Recording, *,
             on_progress(stop, total)
     if len(parts) == 1:
         return parts[0]
-    names = ('tau_ext', 'tau_n', 'norm', 'gain', 'degraded', 'threshold', 'collision')
-    return BatchResult(**{name: np.concatenate([getattr(p, name) for p in parts])
-                          for name in names})
+    return BatchResult(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                          for f in fields(BatchResult)})
 
 
 # -- findings ----------------------------------------------------------------------------------

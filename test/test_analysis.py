@@ -235,7 +235,7 @@ def synthetic(norm: np.ndarray, flagged: np.ndarray, truth: GroundTruth) -> tupl
                           effort=zeros, velocity_source='bag', truth=truth)
     result = BatchResult(tau_ext=2.0 * tau_n, tau_n=tau_n, norm=norm, gain=np.ones(count),
                          degraded=np.zeros(count, dtype=bool), threshold=np.full(count, 2.0),
-                         collision=flagged)
+                         collision=flagged, statistic=norm)
     return recording, result
 
 

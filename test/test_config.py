@@ -77,7 +77,7 @@ def test_detector_domains_are_declared_once() -> None:
     assert SPECS['threshold'].number is THRESHOLD_RANGE
     assert SPECS['debounce_samples'].number is DEBOUNCE_RANGE
     assert SPECS['gain_limit'].number is GAIN_LIMIT_RANGE
-    for value in (0.0, 1.0e5):
+    for value in (0.0, -1.0, float('inf'), float('nan')):
         with pytest.raises(InvalidValue, match='^threshold') as by_config:
             make(threshold=value)
         with pytest.raises(InvalidValue, match='^threshold') as by_core:
@@ -92,7 +92,7 @@ def test_parameter_table_has_a_row_per_parameter() -> None:
     rows = {line.split(' | ')[0].strip('| `'): line for line in lines[2:]}
     assert list(rows) == [spec.name for spec in PARAMETERS]
     assert rows['threshold'].startswith('| `threshold` | `7.2` | N·m | yes | a number > 0 '
-                                        'and <= 10000 | collision threshold')
+                                        '| collision threshold')
     assert rows['joint_names'].startswith('| `joint_names` | `[joint1, joint2, joint3, '
                                           'joint4, joint5, joint6]` | - | no |')
     assert "| `task_frame` | `base` | - | no | 'base' or 'tool' |" in rows['task_frame']

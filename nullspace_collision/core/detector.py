@@ -74,8 +74,9 @@ MAX_DEBOUNCE = 10_000
 
 #: The domains of the detector's settings, declared here once: the configuration's parameters
 #: (:data:`nullspace_collision.config.PARAMETERS`) take theirs from these.
-#: ``threshold`` sigma [N·m]: positive; above 1e4 N·m nothing the xArm 6 can apply counts.
-THRESHOLD_RANGE = NumberRange(low=0.0, high=1.0e4, low_open=True, unit='N·m')
+#: ``threshold`` sigma: positive and finite, with no upper cap (a calibration near a
+#: singularity or of another statistic may need any value) [N·m, or - for a whitened one].
+THRESHOLD_RANGE = NumberRange(low=0.0, low_open=True, unit='N·m')
 #: ``debounce_samples``: consecutive samples above the threshold before a flag.
 DEBOUNCE_RANGE = NumberRange(low=1, high=MAX_DEBOUNCE, integer=True)
 #: ``gain_limit`` [-]: a projector's gain is at least 1.
@@ -282,12 +283,15 @@ class NullSpaceTorques:
         tau_n: null-space torque [N·m], shape (..., n).
         norm: ``||tau_n||`` [N·m], shape (...).
         gain: projector noise gain ``||P||_2`` [-], shape (...).
+        statistic: what the threshold applies to, shape (...): ``norm``, or for the whitened
+            projection the Mahalanobis norm ``||L^-1 tau_n||`` [-].
     """
 
     tau_ext: FloatArray
     tau_n: FloatArray
     norm: FloatArray
     gain: FloatArray
+    statistic: FloatArray
 
 
 @dataclass(frozen=True)
@@ -302,6 +306,7 @@ class StepResult:
         degraded: ``gain > gain_limit``: near a singularity, threshold raised.
         threshold: the effective threshold ``sigma max(1, gain / gain_limit)`` [N·m].
         collision: the decision after this sample (debounce and latch applied).
+        statistic: what the threshold applies to (``norm`` unless whitened).
     """
 
     tau_ext: FloatArray
@@ -311,6 +316,7 @@ class StepResult:
     degraded: bool
     threshold: float
     collision: bool
+    statistic: float
 
 
 @dataclass(frozen=True)
@@ -325,6 +331,7 @@ class BatchResult:
         degraded: (T,) bool.
         threshold: effective threshold [N·m], (T,).
         collision: decision after each sample, (T,) bool.
+        statistic: what the threshold applies to, (T,) (``norm`` unless whitened).
     """
 
     tau_ext: FloatArray
@@ -334,6 +341,7 @@ class BatchResult:
     degraded: BoolArray
     threshold: FloatArray
     collision: BoolArray
+    statistic: FloatArray
 
     def __len__(self) -> int:
         return int(self.norm.shape[0])
@@ -479,9 +487,12 @@ class DetectionPipeline:
         tau_ext = self.estimator.estimate(qa, dqa, ea)
         proj, gain = self._projector.projector_with_gain(self.task_jacobian(qa))
         tau_n = (proj @ tau_ext[..., None])[..., 0]
-        norm = np.linalg.norm(tau_n, axis=-1)
-        return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=np.asarray(norm),
-                                gain=np.asarray(gain))
+        norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
+        whitening = self._projector.whitening
+        statistic = norm if whitening is None else np.asarray(
+            np.linalg.norm((whitening @ tau_n[..., None])[..., 0], axis=-1))
+        return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
+                                gain=np.asarray(gain), statistic=statistic)
 
     def step(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike) -> StepResult:
         """Process one sample and update the decision.
@@ -501,13 +512,14 @@ class DetectionPipeline:
         if np.ndim(q) != 1:
             raise DimensionMismatch('q', f'({self.n},)', np.shape(q))
         t = self.torques(q, dq, effort)
-        norm = float(t.norm)
         gain = float(t.gain)
         scale = max(1.0, gain / self._gain_limit)
-        collision = self.detector.update(norm, scale)
-        return StepResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=norm, gain=gain,
+        statistic = float(t.statistic)
+        collision = self.detector.update(statistic, scale)
+        return StepResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=float(t.norm), gain=gain,
                           degraded=gain > self._gain_limit,
-                          threshold=self.detector.threshold * scale, collision=collision)
+                          threshold=self.detector.threshold * scale, collision=collision,
+                          statistic=statistic)
 
     def process(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike) -> BatchResult:
         """Process T samples in time order and update the decision, as T calls of :meth:`step`.
@@ -532,7 +544,8 @@ class DetectionPipeline:
             raise DimensionMismatch('q', f'(T, {self.n})', qa.shape)
         t = self.torques(qa, dq, effort)
         scale = np.maximum(1.0, t.gain / self._gain_limit)
-        collision = self.detector.run(t.norm, scale)
+        collision = self.detector.run(t.statistic, scale)
         return BatchResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=t.norm, gain=t.gain,
                            degraded=t.gain > self._gain_limit,
-                           threshold=self.detector.threshold * scale, collision=collision)
+                           threshold=self.detector.threshold * scale, collision=collision,
+                           statistic=t.statistic)

@@ -18,6 +18,24 @@ spot).
 Every function takes one sample or a batch: leading axes of ``jacobian`` and ``tau`` are
 broadcast against each other.
 
+Three projections with the same null space. Each removes exactly the torques
+:math:`X x` of tool forces along the task, :math:`X = J^T V`, and so has the same robustness to
+manipulation forces and the same blind spot; they differ in what they keep and how they weigh
+the joints. With :math:`\hat x` the estimate of the tool force along ``V``,
+:math:`\tau_n = \tau - X \hat x`:
+
+- ``paper``: :math:`\hat x = G^{-1} V^T (J^+)^T \tau` (the equations above). Oblique: its noise
+  gain :math:`\|P\|_2` grows without bound near a singularity of ``J``.
+- ``orthogonal``: :math:`\hat x = \arg\min_x \|\tau - X x\|`, the orthogonal projection onto
+  the complement of :math:`\mathrm{span}(X)`; gain 1 in every posture, and no inverse of
+  ``J`` (a singularity of the arm does not matter, only one of :math:`X`).
+- ``whitened``: the generalised least-squares estimate
+  :math:`\hat x = \arg\min_x (\tau - X x)^T \Sigma^{-1} (\tau - X x)` with the noise
+  covariance :math:`\Sigma = L L^T` of the compensated torque; :math:`L^{-1}\tau_n` is the
+  orthogonal projection of the whitened torque :math:`L^{-1}\tau`, and its squared norm is
+  :math:`\chi^2` with :math:`n - m` degrees of freedom when the compensation error is Gaussian
+  with covariance :math:`\Sigma`.
+
 Speed. For a square Jacobian (o = n, the xArm 6) :math:`(J^T)^+ = J^{-T}` is computed with an
 LU inverse (about 1 µs per sample in a batch, against 6 µs for numpy's SVD pseudo-inverse);
 samples whose Frobenius condition estimate :math:`\|J\|_F \|J^{-1}\|_F` exceeds
@@ -30,6 +48,7 @@ the samples give one at a time.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -37,8 +56,10 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import DimensionMismatch, InvalidValue, NoStaticRedundancy
 
 __all__ = [
+    'PROJECTIONS',
     'Conditioning',
     'NullSpaceProjector',
+    'Projection',
     'conditioning',
     'null_space_projector',
     'null_space_torque',
@@ -55,6 +76,15 @@ FAST_INVERSE_MAX_CONDITION = 1e10
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+Projection = Literal['paper', 'orthogonal', 'whitened']
+
+#: The projections :class:`NullSpaceProjector` offers (see its docstring).
+PROJECTIONS: tuple[Projection, ...] = ('paper', 'orthogonal', 'whitened')
+
+#: Singular values of the whitened task torques below this fraction of the largest are
+#: treated as zero (numpy's ``pinv`` cut-off): a task direction the arm cannot feel in some
+#: posture removes nothing there instead of amplifying noise.
+TASK_RCOND = 1e-10
 
 
 def _finite(name: str, array: FloatArray) -> None:
@@ -131,24 +161,39 @@ class Conditioning:
 class NullSpaceProjector:
     r"""The null-space projection for a fixed task space, applied to any Jacobian.
 
-    Validates and keeps :math:`W = V G^{-1} V^T` once, so the per-sample work is one
-    pseudo-inverse and a few products.
+    Validates and keeps :math:`W = V G^{-1} V^T` (and the whitening :math:`L^{-1}`) once, so
+    the per-sample work is one pseudo-inverse and a few products.
 
     Args:
         task_dim: rows ``o`` of the Jacobians this projector will see (6 for a spatial arm).
         joints: columns ``n`` of those Jacobians.
         directions: task directions ``V`` (o, m) or None for the full task space.
+        projection: ``'paper'``, ``'orthogonal'`` or ``'whitened'`` (module docstring).
+        noise_covariance: :math:`\Sigma` (n, n), symmetric positive definite [N²·m²]; needed
+            by ``'whitened'`` and refused by the others.
+
+    Attributes:
+        whitening: :math:`L^{-1}` (n, n) for ``'whitened'`` (the statistic is
+            :math:`\|L^{-1}\tau_n\|`), else None.
 
     Raises:
         NoStaticRedundancy: ``m >= n``.
-        DimensionMismatch, InvalidValue: bad ``directions``.
+        DimensionMismatch, InvalidValue: bad ``directions``, an unknown projection, or a
+            covariance that is missing, not (n, n), not symmetric or not positive definite.
     """
 
-    def __init__(self, task_dim: int, joints: int, directions: ArrayLike | None = None) -> None:
+    def __init__(self, task_dim: int, joints: int, directions: ArrayLike | None = None, *,
+                 projection: Projection = 'paper',
+                 noise_covariance: ArrayLike | None = None) -> None:
         if task_dim < 1 or joints < 1:
             raise InvalidValue('jacobian', f'shape ({task_dim}, {joints})', 'o >= 1 and n >= 1')
+        if projection not in PROJECTIONS:
+            raise InvalidValue('projection', repr(projection),
+                               ' or '.join(repr(p) for p in PROJECTIONS))
         self.task_dim = int(task_dim)
         self.joints = int(joints)
+        self.projection: Projection = projection
+        self.whitening, self._colouring = self._whitening(noise_covariance)
         self._metric_inverse = np.zeros((0, 0))
         if directions is None:
             self.metric: FloatArray | None = None
@@ -166,6 +211,34 @@ class NullSpaceProjector:
         self.task_rank = m
         self._eye = np.eye(self.joints)
         self._eye.setflags(write=False)
+
+    def _whitening(self, covariance: ArrayLike | None) -> tuple[FloatArray | None,
+                                                                FloatArray | None]:
+        """Return ``L^-1`` and ``L`` of the noise covariance (None for the other projections)."""
+        if self.projection != 'whitened':
+            if covariance is not None:
+                raise InvalidValue('noise_covariance', 'a matrix',
+                                   "nothing unless the projection is 'whitened'")
+            return None, None
+        if covariance is None:
+            raise InvalidValue('noise_covariance', 'None',
+                               f"a ({self.joints}, {self.joints}) covariance for 'whitened'")
+        sigma = np.array(covariance, dtype=float)
+        if sigma.shape != (self.joints, self.joints):
+            raise DimensionMismatch('noise_covariance', f'({self.joints}, {self.joints})',
+                                    sigma.shape)
+        _finite('noise_covariance', sigma)
+        if not np.allclose(sigma, sigma.T, rtol=1e-9, atol=0.0):
+            raise InvalidValue('noise_covariance', 'an asymmetric matrix', 'a symmetric matrix')
+        try:
+            low = np.linalg.cholesky(sigma)
+        except np.linalg.LinAlgError as err:
+            raise InvalidValue('noise_covariance', 'a matrix that is not positive definite',
+                               'a symmetric positive definite covariance [N²·m²]') from err
+        whitening = np.linalg.inv(low)
+        for matrix in (whitening, low):
+            matrix.setflags(write=False)
+        return whitening, low
 
     def _check_jacobian(self, jacobian: ArrayLike) -> FloatArray:
         jac = np.asarray(jacobian, dtype=float)
@@ -204,8 +277,29 @@ class NullSpaceProjector:
                 np.asarray(regular, dtype=np.bool_).reshape(lead))
 
     def _task_torque_map(self, jac: FloatArray) -> FloatArray:
-        """Return ``A = J^T W (J^+)^T``, shape (..., n, n)."""
+        """Return the map ``A = E - P`` from a torque to its task part, shape (..., n, n)."""
+        if self.projection != 'paper':
+            return self._least_squares_map(jac)
         return self._task_map(jac)[0]
+
+    def _task_torques(self, jac: FloatArray) -> FloatArray:
+        """Return ``X = J^T V`` (..., n, m), or ``J^T`` for the full task space."""
+        jac_t = np.swapaxes(jac, -1, -2)
+        return jac_t if self.directions is None else jac_t @ self.directions
+
+    def _least_squares_map(self, jac: FloatArray) -> FloatArray:
+        r"""Return :math:`A = L X_w X_w^+ L^{-1}` with :math:`X_w = L^{-1} X` (..., n, n).
+
+        ``L`` is the identity for ``'orthogonal'``. The pseudo-inverse drops directions of
+        :math:`X_w` below :data:`TASK_RCOND` of its largest singular value.
+        """
+        x = self._task_torques(jac)
+        if self.whitening is not None:
+            x = self.whitening @ x
+        task = x @ np.linalg.pinv(x, rcond=TASK_RCOND)
+        if self.whitening is None or self._colouring is None:
+            return np.asarray(task)
+        return np.asarray(self._colouring @ task @ self.whitening)
 
     def _task_map(self, jac: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray | None]:
         """Return ``A = J^T W (J^+)^T`` (..., n, n), ``(J^T)^+`` (..., o, n) and its mask."""
@@ -244,6 +338,10 @@ class NullSpaceProjector:
             DimensionMismatch, InvalidValue: a bad Jacobian.
         """
         jac = self._check_jacobian(jacobian)
+        if self.projection != 'paper':
+            # Orthogonal (in whitened coordinates for 'whitened'): the gain is 1 everywhere.
+            proj = self._eye - self._least_squares_map(jac)
+            return proj, np.ones(jac.shape[:-2])
         task, pinv_t, regular = self._task_map(jac)
         proj = self._eye - task
         if regular is None:

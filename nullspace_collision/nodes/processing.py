@@ -255,5 +255,6 @@ class SampleProcessor:
         self.last_result = StepResult(
             tau_ext=batch.tau_ext[last], tau_n=batch.tau_n[last], norm=float(batch.norm[last]),
             gain=float(batch.gain[last]), degraded=bool(batch.degraded[last]),
-            threshold=float(batch.threshold[last]), collision=bool(batch.collision[last]))
+            threshold=float(batch.threshold[last]), collision=bool(batch.collision[last]),
+            statistic=float(batch.statistic[last]))
         return True
