@@ -24,17 +24,32 @@ from pathlib import Path
 import re
 import tempfile
 from types import MappingProxyType
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal
 
+from mcap.records import Statistics
 import numpy as np
 from numpy.typing import NDArray
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
+import zstandard
 
 from ..exceptions import BagFormatError, InvalidValue
-from .cdr import JointStateBlock, decode_joint_states, decode_scalars
+from .arrays import (
+    BASE_DTYPES,
+    DEFAULT_FIELDS,
+    JOINT_STATE,
+    JointStateArrays,
+    TopicArrays,
+    assemble_joint_states,
+    attr,
+    field_description,
+    generic_joint_states,
+    readonly,
+    to_array,
+)
+from .cdr import decode_joint_states, decode_scalars
 from .definitions import bag_typestore, deserialize, jazzy_typestore, same_definition
-from .mcap_file import McapFile, Statistics
+from .mcap_file import McapFile
 from .metadata import METADATA_FILE, NEWEST_VERSION, BagMetadata, read_metadata
 
 __all__ = [
@@ -49,9 +64,6 @@ __all__ = [
 ]
 
 _LOG = logging.getLogger(__name__)
-
-#: The type :func:`read_joint_states` reads.
-JOINT_STATE = 'sensor_msgs/msg/JointState'
 
 #: Largest message payload accepted in ``message`` compression mode [byte].
 _MAX_MESSAGE = 1 << 30
@@ -207,8 +219,6 @@ class Bag:
             raise BagFormatError(msg)
 
     def _decompress_files(self, files: list[Path]) -> list[Path]:
-        import zstandard
-
         self._check_compression_format()
         tmp = Path(self._stack.enter_context(tempfile.TemporaryDirectory(prefix='bag-')))
         out = []
@@ -229,8 +239,6 @@ class Bag:
         self._stats: list[Statistics] = []
         for k, mcap in enumerate(self._mcaps):
             stats = mcap.statistics
-            if stats is None or any(c not in mcap.channels for c in stats.channel_message_counts):
-                stats = mcap.scan()
             self._stats.append(stats)
             for channel in mcap.channels.values():
                 schema = mcap.schemas.get(channel.schema_id)
@@ -419,8 +427,6 @@ class Bag:
 
 
 def _decompress_message(data: bytes, path: Path, log_time: int) -> bytes:
-    import zstandard
-
     try:
         reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
         out = reader.read(_MAX_MESSAGE + 1)
@@ -453,40 +459,6 @@ def _opened(source: str | Path | Bag) -> contextlib.AbstractContextManager[Bag]:
     if isinstance(source, Bag):
         return contextlib.nullcontext(source)
     return open_bag(source)
-
-
-# -- joint states -------------------------------------------------------------------------------
-
-
-def _readonly(arr: np.ndarray) -> np.ndarray:
-    arr.setflags(write=False)
-    return arr
-
-
-@dataclass(frozen=True)
-class JointStateArrays:
-    """A JointState topic as arrays, rows in log-time order, columns matched by joint name.
-
-    Attributes:
-        topic: the topic read.
-        names: joint names, the order of the columns.
-        stamp_ns: ``header.stamp`` [ns], int64 (N,).
-        log_time_ns: time the recorder received each message [ns], int64 (N,).
-        position: [rad] (N, n); NaN where a message lacks the field or the joint.
-        velocity: [rad/s] (N, n); NaN likewise (xArm drivers may publish it empty).
-        effort: (N, n) as published (motor current [A] or torque [N·m]); NaN likewise.
-    """
-
-    topic: str
-    names: tuple[str, ...]
-    stamp_ns: NDArray[np.int64]
-    log_time_ns: NDArray[np.int64]
-    position: NDArray[np.float64]
-    velocity: NDArray[np.float64]
-    effort: NDArray[np.float64]
-
-    def __len__(self) -> int:
-        return int(self.stamp_ns.shape[0])
 
 
 def _joint_state_topic(bag: Bag, topic: str | None) -> str:
@@ -524,62 +496,6 @@ def _joint_state_topic(bag: Bag, topic: str | None) -> str:
         f'choose one'
     )
     raise BagFormatError(msg)
-
-
-def _generic_joint_states(
-    channels: Sequence[_Channel], payloads: Sequence[bytes], which: NDArray[np.int64],
-    indices: Iterable[int], describe: Any,
-) -> list[JointStateBlock]:
-    """Decode JointStates one by one with the bag's type store; group runs of equal names."""
-    blocks: list[JointStateBlock] = []
-    run: list[tuple[int, Any]] = []
-
-    def flush() -> None:
-        if not run:
-            return
-        names = tuple(run[0][1].name)
-        n = len(names)
-
-        def stack(field: str) -> NDArray[np.float64] | None:
-            values = [np.asarray(getattr(m, field), dtype=np.float64) for _, m in run]
-            if all(v.size == 0 for v in values):
-                return None
-            out = np.full((len(run), n), np.nan)
-            for k, v in enumerate(values):
-                if v.size == n:
-                    out[k] = v
-                elif v.size:
-                    msg = (
-                        f'{describe(run[k][0])}: {field} has {v.size} values for {n} joint '
-                        f'names (expected 0 or {n})'
-                    )
-                    raise BagFormatError(msg)
-            return out
-
-        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in run]
-        blocks.append(JointStateBlock(
-            index=np.array([i for i, _ in run], dtype=np.int64),
-            names=names,
-            stamp_ns=np.array(stamps, dtype=np.int64),
-            position=stack('position'),
-            velocity=stack('velocity'),
-            effort=stack('effort'),
-        ))
-        run.clear()
-
-    for i in indices:
-        channel = channels[int(which[i])]
-        assert channel.store is not None
-        try:
-            message = deserialize(channel.store, payloads[i], JOINT_STATE)
-        except BagFormatError as err:
-            msg = f'{describe(i)}: {err}'
-            raise BagFormatError(msg) from err
-        if run and list(run[0][1].name) != list(message.name):
-            flush()
-        run.append((i, message))
-    flush()
-    return blocks
 
 
 def read_joint_states(
@@ -644,133 +560,10 @@ def read_joint_states(
         blocks, others = decode_joint_states(payloads, describe)
     else:
         blocks, others = [], list(range(len(payloads)))
-    blocks += _generic_joint_states(channels, payloads, which, others, describe)
-    return _assemble(name, blocks, times, wanted, describe, f'{source_path}: topic {name}')
-
-
-def _assemble(
-    topic: str, blocks: list[JointStateBlock], times: NDArray[np.int64],
-    wanted: tuple[str, ...] | None, describe: Any, where: str,
-) -> JointStateArrays:
-    blocks.sort(key=lambda b: int(b.index[0]))
-    for block in blocks:
-        if len(set(block.names)) != len(block.names):
-            dup = next(n for n in block.names if block.names.count(n) > 1)
-            msg = f'{describe(int(block.index[0]))}: joint name {dup!r} appears twice'
-            raise BagFormatError(msg)
-    if wanted is None:
-        seen: dict[str, None] = {}
-        for block in blocks:
-            seen.update(dict.fromkeys(block.names))
-        names = tuple(seen)
-    else:
-        names = wanted
-    column = {n: k for k, n in enumerate(names)}
-    count, width = times.size, len(names)
-    stamp = np.zeros(count, dtype=np.int64)
-    arrays = {f: np.full((count, width), np.nan) for f in ('position', 'velocity', 'effort')}
-    present = np.zeros(width, dtype=bool)
-    for block in blocks:
-        src = np.array([k for k, n in enumerate(block.names) if n in column], dtype=np.int64)
-        dst = np.array([column[block.names[k]] for k in src], dtype=np.int64)
-        stamp[block.index] = block.stamp_ns
-        present[dst] = True
-        if not src.size:
-            continue
-        for field, out in arrays.items():
-            values = getattr(block, field)
-            if values is not None:
-                out[np.ix_(block.index, dst)] = values[:, src]
-    if count and not present.all():
-        missing = [n for n, p in zip(names, present, strict=True) if not p]
-        seen_names = sorted({n for b in blocks for n in b.names})
-        msg = (
-            f'{where}: joint(s) {", ".join(missing)} missing from every message; the '
-            f'messages name: {", ".join(seen_names) or "(no joint)"}'
-        )
-        raise BagFormatError(msg)
-    order = np.argsort(times, kind='stable')
-    return JointStateArrays(
-        topic=topic,
-        names=names,
-        stamp_ns=_readonly(stamp[order]),
-        log_time_ns=_readonly(times[order].copy()),
-        position=_readonly(arrays['position'][order]),
-        velocity=_readonly(arrays['velocity'][order]),
-        effort=_readonly(arrays['effort'][order]),
-    )
-
-
-# -- other topics -------------------------------------------------------------------------------
-
-
-class TopicArrays(NamedTuple):
-    """A topic as arrays, rows in log-time order.
-
-    Attributes:
-        log_time_ns: time the recorder received each message [ns], int64 (N,).
-        values: the field's values, (N,) or (N, k) (see :func:`read_topic_arrays`).
-    """
-
-    log_time_ns: NDArray[np.int64]
-    values: NDArray[Any]
-
-
-_BASE_DTYPES: Mapping[str, str] = MappingProxyType({
-    'bool': 'bool', 'byte': 'uint8', 'char': 'uint8', 'int8': 'int8', 'uint8': 'uint8',
-    'int16': 'int16', 'uint16': 'uint16', 'int32': 'int32', 'uint32': 'uint32',
-    'int64': 'int64', 'uint64': 'uint64', 'float32': 'float32', 'float64': 'float64',
-})
-
-#: Composite types flattened to fixed columns: type -> the attribute paths, in order.
-_VECTORS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    'geometry_msgs/msg/Vector3': ('x', 'y', 'z'),
-    'geometry_msgs/msg/Point': ('x', 'y', 'z'),
-    'geometry_msgs/msg/Quaternion': ('x', 'y', 'z', 'w'),
-    'geometry_msgs/msg/Wrench': ('force.x', 'force.y', 'force.z',
-                                 'torque.x', 'torque.y', 'torque.z'),
-    'geometry_msgs/msg/Twist': ('linear.x', 'linear.y', 'linear.z',
-                                'angular.x', 'angular.y', 'angular.z'),
-    'geometry_msgs/msg/Accel': ('linear.x', 'linear.y', 'linear.z',
-                                'angular.x', 'angular.y', 'angular.z'),
-})
-_TIMES = ('builtin_interfaces/msg/Time', 'builtin_interfaces/msg/Duration')
-
-#: Field read when none is given.
-_DEFAULT_FIELDS: Mapping[str, str] = MappingProxyType({
-    **{f'std_msgs/msg/{t}': 'data' for t in (
-        'Bool', 'Byte', 'Char', 'Int8', 'UInt8', 'Int16', 'UInt16', 'Int32', 'UInt32',
-        'Int64', 'UInt64', 'Float32', 'Float64', 'String')},
-    'geometry_msgs/msg/WrenchStamped': 'wrench',
-    'geometry_msgs/msg/Wrench': '',
-    'geometry_msgs/msg/Vector3Stamped': 'vector',
-    'geometry_msgs/msg/PointStamped': 'point',
-    'geometry_msgs/msg/TwistStamped': 'twist',
-    'rosgraph_msgs/msg/Clock': 'clock',
-})
-
-
-def _attr(obj: Any, path: str) -> Any:
-    for part in path.split('.') if path else ():
-        obj = getattr(obj, part)
-    return obj
-
-
-def _leaf(store: Typestore, msgtype: str, field: str) -> tuple[Any, ...]:
-    """Return the field description of ``field`` (dotted path) in ``msgtype``."""
-    desc: tuple[Any, ...] = (Nodetype.NAME, msgtype)
-    walked = msgtype
-    for part in field.split('.') if field else ():
-        if desc[0] != Nodetype.NAME:
-            raise InvalidValue('field', repr(field), f'a path through message fields; '
-                               f'{walked} is not a message')
-        fields = dict(store.fielddefs[desc[1]][1])
-        if part not in fields:
-            raise InvalidValue('field', repr(field),
-                               f'a field of {desc[1]} ({", ".join(fields)})')
-        desc = fields[part]
-        walked = f'{walked}.{part}'
-    return desc
+    stores = [_store(channels[int(k)]) for k in which]
+    blocks += generic_joint_states(stores, payloads, others, describe)
+    return assemble_joint_states(name, blocks, times, wanted, describe,
+                                 f'{source_path}: topic {name}')
 
 
 def read_topic_arrays(
@@ -813,19 +606,19 @@ def read_topic_arrays(
         msgtype = bag.topics[topic].msgtype
         defaulted = field is None
         if field is None:
-            if msgtype not in _DEFAULT_FIELDS:
+            if msgtype not in DEFAULT_FIELDS:
                 raise InvalidValue(
                     'field', 'None', f'a field of {msgtype} (no default for this type; '
-                    f'defaults exist for {", ".join(sorted(_DEFAULT_FIELDS))})',
+                    f'defaults exist for {", ".join(sorted(DEFAULT_FIELDS))})',
                 )
-            field = _DEFAULT_FIELDS[msgtype]
+            field = DEFAULT_FIELDS[msgtype]
         channels, times, payloads, which = bag._collect(topic)
         files = bag.files
     order = np.argsort(times, kind='stable')
     store = channels[0].store if channels else jazzy_typestore()
     assert store is not None
     try:
-        desc = _leaf(store, msgtype, field)
+        desc = field_description(store, msgtype, field)
     except InvalidValue as err:
         if defaulted:
             msg = (
@@ -840,11 +633,11 @@ def read_topic_arrays(
         return f'{files[channel.file]}: the message logged at {int(times[i])} ns on {topic}'
 
     values = None
-    scalar = desc[0] == Nodetype.BASE and desc[1][0] in _BASE_DTYPES
+    scalar = desc[0] == Nodetype.BASE and desc[1][0] in BASE_DTYPES
     if (scalar and decoder == 'auto' and len(store.fielddefs[msgtype][1]) == 1
             and all(c.store is not None and same_definition(c.store, jazzy_typestore(), msgtype)
                     for c in channels)):
-        values = decode_scalars(payloads, np.dtype(_BASE_DTYPES[desc[1][0]]), describe)
+        values = decode_scalars(payloads, np.dtype(BASE_DTYPES[desc[1][0]]), describe)
     if values is None:
         decoded = []
         for i, payload in enumerate(payloads):
@@ -855,42 +648,13 @@ def read_topic_arrays(
             except BagFormatError as err:
                 msg = f'{describe(i)}: {err}'
                 raise BagFormatError(msg) from err
-            decoded.append(_attr(message, field))
-        values = _to_array(decoded, desc, field, describe)
-    return TopicArrays(_readonly(times[order].copy()), _readonly(np.asarray(values)[order]))
+            decoded.append(attr(message, field))
+        values = to_array(decoded, desc, field, describe)
+    return TopicArrays(readonly(times[order].copy()), readonly(np.asarray(values)[order]))
 
 
-def _to_array(decoded: list[Any], desc: tuple[Any, ...], field: str, describe: Any) -> Any:
-    kind = desc[0]
-    if kind == Nodetype.BASE:
-        base = desc[1][0]
-        if base in _BASE_DTYPES:
-            return np.array(decoded, dtype=_BASE_DTYPES[base]).reshape(len(decoded))
-        if base in ('string', 'bounded_string'):
-            return np.array(decoded, dtype=str).reshape(len(decoded))
-    elif kind == Nodetype.NAME:
-        name = desc[1]
-        if name in _TIMES:
-            return np.array([v.sec * 1_000_000_000 + v.nanosec for v in decoded],
-                            dtype=np.int64).reshape(len(decoded))
-        if name in _VECTORS:
-            paths = _VECTORS[name]
-            return np.array([[float(_attr(v, p)) for p in paths] for v in decoded],
-                            dtype=np.float64).reshape(len(decoded), len(paths))
-    elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-        inner = desc[1][0]
-        if inner[0] == Nodetype.BASE and inner[1][0] in _BASE_DTYPES:
-            rows = [np.asarray(v, dtype=_BASE_DTYPES[inner[1][0]]).reshape(-1) for v in decoded]
-            sizes = {r.size for r in rows}
-            if len(sizes) > 1:
-                first = next(k for k, r in enumerate(rows) if r.size != rows[0].size)
-                msg = (
-                    f'{describe(first)}: {field} has {rows[first].size} values where the '
-                    f'first message has {rows[0].size}; a varying length cannot be an array'
-                )
-                raise BagFormatError(msg)
-            width = sizes.pop() if sizes else 0
-            return np.array(rows, dtype=_BASE_DTYPES[inner[1][0]]).reshape(len(rows), width)
-    supported = 'primitives, Time/Duration, ' + ', '.join(t.rsplit('/', 1)[-1] for t in _VECTORS)
-    raise InvalidValue('field', repr(field), f'a field of a type that maps to an array '
-                       f'({supported}, numeric arrays)')
+
+
+def _store(channel: _Channel) -> Typestore:
+    assert channel.store is not None
+    return channel.store
