@@ -16,7 +16,7 @@ one message, checks with numpy that every other message of the same length has t
 structural bytes (the counts, lengths and names: everything the parse read except the
 stamp and the floats), and then slices stamps and floats for all of them at once. Messages
 that do not match start a layout of their own, so reordered names or an extra gripper joint
-only cost a second parse. :func:`encode_joint_states` is the inverse, for writing bags.
+only cost a second parse.
 """
 
 from __future__ import annotations
@@ -26,16 +26,15 @@ from dataclasses import dataclass
 import struct
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from ..exceptions import BagFormatError, DimensionMismatch, InvalidValue
+from ..exceptions import BagFormatError
 
 __all__ = [
     'JointStateBlock',
     'JointStateLayout',
     'decode_joint_states',
     'decode_scalars',
-    'encode_joint_states',
     'joint_state_layout',
 ]
 
@@ -49,9 +48,6 @@ _U32 = struct.Struct('<I')
 
 #: After this many distinct layouts within one message length, parse message by message.
 _MAX_LAYOUTS = 32
-
-#: Largest stamp :func:`encode_joint_states` accepts [ns]: ``sec`` is an int32.
-_MAX_STAMP_NS = (2**31 - 1) * 10**9 + 999_999_999
 
 
 @dataclass(frozen=True)
@@ -301,117 +297,3 @@ def decode_scalars(
             raise BagFormatError(msg)
     raw = b''.join([p[4:4 + size] for p in payloads])
     return np.frombuffer(raw, dtype=dtype.newbyteorder('<')).astype(dtype)
-
-
-def _float_rows(name: str, value: ArrayLike | None, rows: int, n: int) -> FloatArray | None:
-    if value is None:
-        return None
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.size == 0 and (arr.ndim == 1 or (arr.ndim == 2 and arr.shape[0] in (0, rows))):
-        return None
-    if arr.ndim == 1 and rows == 1:
-        arr = arr.reshape(1, -1)
-    if arr.shape != (rows, n):
-        raise DimensionMismatch(name, f'({rows}, {n}) (one row per stamp, one column per name)',
-                                arr.shape)
-    return arr
-
-
-def _check_text(name: str, value: object) -> None:
-    ok = isinstance(value, str) and '\x00' not in value
-    if ok:
-        try:
-            str(value).encode('utf-8')
-        except UnicodeEncodeError:
-            ok = False
-    if not ok:
-        raise InvalidValue(name, repr(value), 'a UTF-8 encodable string without NUL characters')
-
-
-def encode_joint_states(
-    stamp_ns: ArrayLike,
-    names: Sequence[str],
-    position: ArrayLike | None = None,
-    velocity: ArrayLike | None = None,
-    effort: ArrayLike | None = None,
-    frame_id: str = '',
-) -> NDArray[np.uint8]:
-    """Serialize JointState messages (little-endian CDR), one per stamp, with numpy.
-
-    The bytes equal what rosbags' ``serialize_cdr`` (and Fast-CDR) produce.
-
-    Args:
-        stamp_ns: ``header.stamp`` [ns], integers, shape (N,) or a scalar.
-        names: joint names (n,), the same for every message.
-        position: joint positions [rad] (N, n); None or empty for none.
-        velocity: joint velocities [rad/s] (N, n); None or empty for none.
-        effort: efforts (N, n) (motor current [A] or torque [N·m]); None or empty for none.
-        frame_id: ``header.frame_id``.
-
-    Returns:
-        ``(N, L)`` uint8, row ``k`` the serialized message ``k``.
-
-    Raises:
-        InvalidValue: a stamp is not an integer in ``[0, 2**31 s)``, a name or the frame id
-            is not a UTF-8 encodable string without NUL.
-        DimensionMismatch: an array is not (N, n).
-    """
-    stamps = np.asarray(stamp_ns)
-    if stamps.ndim == 0:
-        stamps = stamps.reshape(1)
-    if stamps.ndim != 1:
-        raise DimensionMismatch('stamp_ns', '(N,)', stamps.shape)
-    if stamps.size and not np.issubdtype(stamps.dtype, np.integer):
-        raise InvalidValue('stamp_ns', f'dtype {stamps.dtype}', 'integer nanoseconds')
-    stamps = stamps.astype(np.int64)
-    if stamps.size and (stamps.min() < 0 or stamps.max() > _MAX_STAMP_NS):
-        bad = stamps[(stamps < 0) | (stamps > _MAX_STAMP_NS)][0]
-        raise InvalidValue('stamp_ns', int(bad), f'an integer in [0, {_MAX_STAMP_NS}] ns')
-    names = tuple(names)
-    for k, name in enumerate(names):
-        _check_text(f'names[{k}]', name)
-    _check_text('frame_id', frame_id)
-    rows, n = stamps.size, len(names)
-    arrays = [
-        _float_rows('position', position, rows, n),
-        _float_rows('velocity', velocity, rows, n),
-        _float_rows('effort', effort, rows, n),
-    ]
-
-    template = bytearray(CDR_LE)
-
-    def align(size: int) -> None:
-        template.extend(b'\x00' * (-(len(template) - 4) % size))
-
-    def put_string(text: str) -> None:
-        raw = text.encode('utf-8') + b'\x00'
-        align(4)
-        template.extend(_U32.pack(len(raw)))
-        template.extend(raw)
-
-    template.extend(b'\x00' * 8)  # sec, nanosec
-    put_string(frame_id)
-    align(4)
-    template.extend(_U32.pack(n))
-    for name in names:
-        put_string(name)
-    offsets = []
-    for arr in arrays:
-        align(4)
-        template.extend(_U32.pack(0 if arr is None else n))
-        if arr is None:
-            offsets.append(-1)
-            continue
-        align(8)
-        offsets.append(len(template))
-        template.extend(b'\x00' * (8 * n))
-
-    out = np.tile(np.frombuffer(bytes(template), dtype=np.uint8), (rows, 1))
-    sec, nanosec = np.divmod(stamps, 1_000_000_000)
-    out[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(rows, 4)
-    out[:, 8:12] = nanosec.astype('<u4').view(np.uint8).reshape(rows, 4)
-    for arr, start in zip(arrays, offsets, strict=True):
-        if arr is not None:
-            raw = np.ascontiguousarray(arr, dtype='<f8').view(np.uint8).reshape(rows, 8 * n)
-            out[:, start:start + 8 * n] = raw
-    return out

@@ -23,12 +23,11 @@ from typing import IO, Any, Literal
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
 from ..exceptions import BagFormatError, DimensionMismatch, InvalidValue
-from .cdr import encode_joint_states
 from .definitions import bag_typestore, jazzy_typestore, message_definition, same_definition
 from .metadata import (
     DEFAULT_QOS,
@@ -44,7 +43,11 @@ from .metadata import (
 __all__ = [
     'DEFAULT_CHUNK_SIZE',
     'BagWriter',
+    'encode_joint_states',
 ]
+
+#: Largest stamp :func:`encode_joint_states` accepts [ns]: ``sec`` is an int32.
+_MAX_STAMP_NS = (2**31 - 1) * 10**9 + 999_999_999
 
 #: Uncompressed chunk size [byte] at which a chunk is closed (libmcap's default, which
 #: ``ros2 bag record`` uses).
@@ -454,6 +457,99 @@ class BagWriter:
             times = times.astype(np.int64)
         for k in range(rows.shape[0]):
             self._add(entry, int(times[k]), rows[k].tobytes())
+
+
+def _float_rows(
+    name: str, value: ArrayLike | None, rows: int, n: int,
+) -> NDArray[np.float64] | None:
+    if value is None:
+        return None
+    arr = np.ascontiguousarray(value, dtype=np.float64)
+    if arr.size == 0 and (arr.ndim == 1 or (arr.ndim == 2 and arr.shape[0] in (0, rows))):
+        return None
+    if arr.ndim == 1 and rows == 1:
+        arr = arr.reshape(1, -1)
+    if arr.shape != (rows, n):
+        raise DimensionMismatch(name, f'({rows}, {n}) (one row per stamp, one column per name)',
+                                arr.shape)
+    return arr
+
+
+def _check_text(name: str, value: object) -> None:
+    ok = isinstance(value, str) and '\x00' not in value
+    if ok:
+        try:
+            str(value).encode('utf-8')
+        except UnicodeEncodeError:
+            ok = False
+    if not ok:
+        raise InvalidValue(name, repr(value), 'a UTF-8 encodable string without NUL characters')
+
+
+def encode_joint_states(
+    stamp_ns: ArrayLike,
+    names: Sequence[str],
+    position: ArrayLike | None = None,
+    velocity: ArrayLike | None = None,
+    effort: ArrayLike | None = None,
+    frame_id: str = '',
+) -> NDArray[np.uint8]:
+    """Serialize JointState messages with rosbags' ``serialize_cdr``, one per stamp.
+
+    The numpy encoder this package had before serialized 1.1 M messages/s against rosbags'
+    0.11 M, but ``simulate``'s ``write_bag`` of a 4-minute 250 Hz run took 4.2 s with it and
+    5.2 s with rosbags (2-core VM): not worth its 110 lines.
+
+    Args:
+        stamp_ns: ``header.stamp`` [ns], integers, shape (N,) or a scalar.
+        names: joint names (n,), the same for every message.
+        position: joint positions [rad] (N, n); None or empty for none.
+        velocity: joint velocities [rad/s] (N, n); None or empty for none.
+        effort: efforts (N, n) (motor current [A] or torque [N·m]); None or empty for none.
+        frame_id: ``header.frame_id``.
+
+    Returns:
+        ``(N, L)`` uint8, row ``k`` the serialized message ``k``.
+
+    Raises:
+        InvalidValue: a stamp is not an integer in ``[0, 2**31 s)``, a name or the frame id
+            is not a UTF-8 encodable string without NUL.
+        DimensionMismatch: an array is not (N, n).
+    """
+    stamps = np.asarray(stamp_ns)
+    if stamps.ndim == 0:
+        stamps = stamps.reshape(1)
+    if stamps.ndim != 1:
+        raise DimensionMismatch('stamp_ns', '(N,)', stamps.shape)
+    if stamps.size and not np.issubdtype(stamps.dtype, np.integer):
+        raise InvalidValue('stamp_ns', f'dtype {stamps.dtype}', 'integer nanoseconds')
+    stamps = stamps.astype(np.int64)
+    if stamps.size and (stamps.min() < 0 or stamps.max() > _MAX_STAMP_NS):
+        bad = stamps[(stamps < 0) | (stamps > _MAX_STAMP_NS)][0]
+        raise InvalidValue('stamp_ns', int(bad), f'an integer in [0, {_MAX_STAMP_NS}] ns')
+    names = tuple(names)
+    for k, name in enumerate(names):
+        _check_text(f'names[{k}]', name)
+    _check_text('frame_id', frame_id)
+    rows, n = stamps.size, len(names)
+    arrays = [
+        _float_rows('position', position, rows, n),
+        _float_rows('velocity', velocity, rows, n),
+        _float_rows('effort', effort, rows, n),
+    ]
+
+    store = jazzy_typestore()
+    time_t = store.types['builtin_interfaces/msg/Time']
+    header_t, message_t = store.types['std_msgs/msg/Header'], store.types[JOINT_STATE]
+    empty = np.empty(0)
+    out = []
+    for k, stamp in enumerate(stamps.tolist()):
+        sec, nanosec = divmod(stamp, 1_000_000_000)
+        values = [empty if a is None else a[k] for a in arrays]
+        message = message_t(header_t(time_t(sec, nanosec), frame_id), list(names), *values)
+        out.append(store.serialize_cdr(message, JOINT_STATE))
+    width = len(out[0]) if out else 0
+    return np.frombuffer(b''.join(out), dtype=np.uint8).reshape(len(out), width)
 
 
 def _to_message(store: Typestore, msgtype: str, value: Any, where: str) -> Any:
