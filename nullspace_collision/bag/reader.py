@@ -422,8 +422,12 @@ class Bag:
             times.append(log_time)
             payloads.append(data)
             which.append(index[id(channel)])
-        return (channels, np.array(times, dtype=np.int64), payloads,
-                np.array(which, dtype=np.int64))
+        try:
+            stamps = np.array(times, dtype=np.int64)
+        except OverflowError as err:
+            msg = f'{self.path}: topic {topic}: a log time is past 2**63 ns (corrupt file)'
+            raise BagFormatError(msg) from err
+        return channels, stamps, payloads, np.array(which, dtype=np.int64)
 
 
 def _decompress_message(data: bytes, path: Path, log_time: int) -> bytes:
