@@ -1,14 +1,15 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Message definitions: the ros2msg text a bag carries, and type stores built from it.
+"""Message definitions: rosbags type stores built from the text a bag carries.
 
-Reading decodes every message with a rosbags type store built from the definition stored in
-the bag (the MCAP Schema record), so a bag is read as it was written even when its types
-differ from the installed ones. Writing takes definitions from rosbags' bundled ROS 2 Jazzy
-type store, which needs no ROS installation and gives the same text on every machine.
+Reading decodes every message with a type store built from the bag's own definition (the MCAP
+Schema record), so a bag is read as it was written even when its types differ from the
+installed ones. Writing takes definitions from rosbags' bundled ROS 2 Jazzy type store, which
+needs no ROS installation and gives the same text on every machine.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from functools import cache
 from typing import Any
 
@@ -34,16 +35,7 @@ def jazzy_typestore() -> Typestore:
 
 
 def message_definition(msgtype: str) -> str:
-    """Return the ros2msg definition of a standard type, with its dependencies.
-
-    The text is the rosbag2 / MCAP convention: the type's fields, then one block per
-    dependency, each opened by a line of 80 ``=`` and ``MSG: pkg/Type``.
-
-    Args:
-        msgtype: type name, ``pkg/msg/Type`` (e.g. ``sensor_msgs/msg/JointState``).
-
-    Returns:
-        The definition text.
+    """Return the ros2msg text of a standard type with its dependencies (MCAP convention).
 
     Raises:
         InvalidValue: the type is not one of the ROS 2 Jazzy types that rosbags knows.
@@ -54,38 +46,45 @@ def message_definition(msgtype: str) -> str:
             'msgtype', repr(msgtype),
             'a ROS 2 Jazzy message type known to rosbags (pkg/msg/Type), or pass msgdef',
         )
-    text, _ = store.generate_msgdef(msgtype, ros_version=2)
-    return str(text)
+    return str(store.generate_msgdef(msgtype, ros_version=2)[0])
 
 
-def _referenced(fielddefs: Any, msgtype: str, seen: set[str]) -> None:
-    """Add to ``seen`` the names of ``msgtype`` and every type it refers to."""
-    if msgtype in seen:
-        return
-    seen.add(msgtype)
-    if msgtype not in fielddefs:
-        return
+def _used(fielddefs: Mapping[str, Any], msgtype: str) -> Iterator[str]:
+    """Yield the message types the fields of ``msgtype`` refer to."""
     for _, desc in fielddefs[msgtype][1]:
         while desc[0] in (Nodetype.ARRAY, Nodetype.SEQUENCE):  # (nodetype, (inner, size))
             desc = desc[1][0]
         if desc[0] == Nodetype.NAME:
-            _referenced(fielddefs, desc[1], seen)
+            yield desc[1]
+
+
+def _closure(fielddefs: Mapping[str, Any], msgtype: str,
+             fallback: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Return ``msgtype`` and every type it refers to, taking missing ones from ``fallback``."""
+    found: dict[str, Any] = {}
+    todo = [msgtype]
+    while todo:
+        name = todo.pop()
+        if name in found:
+            continue
+        source = fielddefs if name in fielddefs else fallback or {}
+        if name not in source:
+            raise KeyError(name)
+        found[name] = source[name]
+        todo.extend(_used(source, name))
+    return found
 
 
 def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
     """Build a type store from a bag's definition of ``msgtype``.
 
     Types the definition refers to but does not contain are taken from the Jazzy type store
-    (a bag may hold a bare ``.msg`` text without its dependencies); an empty definition
-    falls back entirely on the Jazzy type store.
+    (a bag may hold a bare ``.msg`` text); an empty definition means the Jazzy type.
 
     Args:
         msgtype: the type name, ``pkg/msg/Type``.
         encoding: the schema encoding, ``ros2msg``, ``ros2idl`` or empty.
         data: the definition text (UTF-8).
-
-    Returns:
-        A type store that can deserialize ``msgtype``.
 
     Raises:
         BagFormatError: the definition does not parse, or it (or the fallback) misses a type;
@@ -95,43 +94,29 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
     if not data.strip():
         if msgtype in jazzy.fielddefs:
             return jazzy
-        msg = (
-            f'the bag holds no definition of {msgtype} and it is not a ROS 2 Jazzy type that '
-            f'rosbags knows'
-        )
+        msg = f'the bag holds no definition of {msgtype} and it is not a ROS 2 Jazzy type'
+        raise BagFormatError(msg)
+    if encoding not in ('ros2msg', 'ros2idl', 'omgidl'):
+        msg = f'unsupported definition encoding {encoding!r} (expected ros2msg or ros2idl)'
         raise BagFormatError(msg)
     try:
         text = data.decode('utf-8')
-        if encoding == 'ros2msg':
-            types = get_types_from_msg(text, msgtype)
-        elif encoding in ('ros2idl', 'omgidl'):
-            types = get_types_from_idl(text)
-        else:
-            msg = f'unsupported definition encoding {encoding!r} (expected ros2msg or ros2idl)'
-            raise BagFormatError(msg)
-    except BagFormatError:
-        raise
+        types = get_types_from_msg(text, msgtype) if encoding == 'ros2msg' else \
+            get_types_from_idl(text)
     except Exception as err:  # rosbags' parser raises several kinds on bad text
         msg = f'the bag\'s {encoding} definition of {msgtype} does not parse: {err}'
         raise BagFormatError(msg) from err
-    store = get_typestore(Stores.EMPTY)
-    needed: set[str] = set()
-    _referenced(types, msgtype, needed)
-    missing = sorted(needed - set(types) - set(store.fielddefs))
-    for name in missing:
-        deps: set[str] = set()
-        _referenced(jazzy.fielddefs, name, deps)
-        for dep in deps:
-            if dep not in types and dep not in store.fielddefs:
-                if dep not in jazzy.fielddefs:
-                    msg = f'the bag\'s definition of {msgtype} refers to unknown type {dep}'
-                    raise BagFormatError(msg)
-                types[dep] = jazzy.fielddefs[dep]
     if msgtype not in types:
         msg = f'the bag\'s definition named {msgtype} does not define {msgtype}'
         raise BagFormatError(msg)
     try:
-        store.register(types)
+        needed = _closure(types, msgtype, jazzy.fielddefs)
+    except KeyError as err:
+        msg = f'the bag\'s definition of {msgtype} refers to unknown type {err.args[0]}'
+        raise BagFormatError(msg) from err
+    store = get_typestore(Stores.EMPTY)
+    try:
+        store.register(needed)
     except Exception as err:
         msg = f'the bag\'s definition of {msgtype} is inconsistent: {err}'
         raise BagFormatError(msg) from err
@@ -139,24 +124,13 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
 
 
 def same_definition(store: Typestore, reference: Typestore, msgtype: str) -> bool:
-    """Tell whether ``msgtype`` has the same fields, recursively, in both type stores.
-
-    Args:
-        store: e.g. the type store built from a bag's definition.
-        reference: e.g. :func:`jazzy_typestore`.
-        msgtype: the type to compare.
-
-    Returns:
-        True when the field names and types agree all the way down.
-    """
-    names: set[str] = set()
-    _referenced(store.fielddefs, msgtype, names)
-    for name in names:
-        if name not in store.fielddefs or name not in reference.fielddefs:
-            return False
-        if store.fielddefs[name][1] != reference.fielddefs[name][1]:
-            return False
-    return True
+    """Tell whether ``msgtype`` has the same fields, recursively, in both type stores."""
+    try:
+        ours = _closure(store.fielddefs, msgtype)
+        theirs = _closure(reference.fielddefs, msgtype)
+    except KeyError:
+        return False
+    return {k: v[1] for k, v in ours.items()} == {k: v[1] for k, v in theirs.items()}
 
 
 def deserialize(store: Typestore, data: bytes, msgtype: str) -> Any:
@@ -166,14 +140,6 @@ def deserialize(store: Typestore, data: bytes, msgtype: str) -> Any:
     last field; ``rmw_serialize`` (``rclpy.serialization.serialize_message``) leaves the
     buffer at Fast-CDR's size *estimate*, so such bytes occur in real data. This calls the
     same generated deserializer without that check.
-
-    Args:
-        store: a type store that knows ``msgtype``.
-        data: the serialized message with its 4-byte encapsulation header.
-        msgtype: the type name.
-
-    Returns:
-        The message (a rosbags dataclass; primitive arrays are numpy arrays).
 
     Raises:
         BagFormatError: not CDR, or the bytes do not decode as ``msgtype``.
