@@ -28,6 +28,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
 from ..exceptions import BagFormatError, DimensionMismatch, InvalidValue
+from .cdr import joint_state_layout
 from .definitions import bag_typestore, jazzy_typestore, message_definition, same_definition
 from .metadata import (
     DEFAULT_QOS,
@@ -494,11 +495,14 @@ def encode_joint_states(
     effort: ArrayLike | None = None,
     frame_id: str = '',
 ) -> NDArray[np.uint8]:
-    """Serialize JointState messages with rosbags' ``serialize_cdr``, one per stamp.
+    """Serialize JointState messages, one per stamp: rosbags' bytes, filled in by numpy.
 
-    The numpy encoder this package had before serialized 1.1 M messages/s against rosbags'
-    0.11 M, but ``simulate``'s ``write_bag`` of a 4-minute 250 Hz run took 4.2 s with it and
-    5.2 s with rosbags (2-core VM): not worth its 110 lines.
+    rosbags serializes one message of the layout (names, frame id, which fields); the rows
+    are copies of it with the stamps and floats written in by numpy, at the offsets
+    :func:`~nullspace_collision.bag.cdr.joint_state_layout` finds. Serializing every message
+    with rosbags (0.11 M messages/s) made ``write_bag`` of the one-hour benchmark bag take
+    54 s instead of 40 s; this is as fast as a hand-written encoder and has rosbags define
+    the bytes (the tests compare them with ``serialize_cdr`` for any layout).
 
     Args:
         stamp_ns: ``header.stamp`` [ns], integers, shape (N,) or a scalar.
@@ -538,18 +542,24 @@ def encode_joint_states(
         _float_rows('effort', effort, rows, n),
     ]
 
-    store = jazzy_typestore()
-    time_t = store.types['builtin_interfaces/msg/Time']
-    header_t, message_t = store.types['std_msgs/msg/Header'], store.types[JOINT_STATE]
-    empty = np.empty(0)
-    out = []
-    for k, stamp in enumerate(stamps.tolist()):
-        sec, nanosec = divmod(stamp, 1_000_000_000)
-        values = [empty if a is None else a[k] for a in arrays]
-        message = message_t(header_t(time_t(sec, nanosec), frame_id), list(names), *values)
-        out.append(store.serialize_cdr(message, JOINT_STATE))
-    width = len(out[0]) if out else 0
-    return np.frombuffer(b''.join(out), dtype=np.uint8).reshape(len(out), width)
+    store, empty = jazzy_typestore(), np.empty(0)
+    first = store.types[JOINT_STATE](
+        store.types['std_msgs/msg/Header'](
+            store.types['builtin_interfaces/msg/Time'](0, 0), frame_id),
+        list(names), *[empty if a is None else np.zeros(n) for a in arrays])
+    template = bytes(store.serialize_cdr(first, JOINT_STATE))
+    layout = joint_state_layout(template)
+    assert layout is not None  # rosbags' own little-endian output
+    out = np.tile(np.frombuffer(template, dtype=np.uint8), (rows, 1))
+    if not rows:
+        return out
+    sec, nanosec = np.divmod(stamps, 1_000_000_000)
+    out[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(rows, 4)
+    out[:, 8:12] = nanosec.astype('<u4').view(np.uint8).reshape(rows, 4)
+    for arr, (start, count) in zip(arrays, layout.floats, strict=True):
+        if arr is not None:
+            out[:, start:start + 8 * count] = arr.astype('<f8').view(np.uint8).reshape(rows, -1)
+    return out
 
 
 def _to_message(store: Typestore, msgtype: str, value: Any, where: str) -> Any:
