@@ -2,18 +2,20 @@
 """One MCAP file, read with the ``mcap`` library; its errors become :class:`BagFormatError`.
 
 ``mcap``'s :class:`~mcap.reader.SeekingReader` reads the header, footer and summary (schemas,
-channels, statistics, chunk indexes), with chunk CRCs validated and records no longer than the
-file itself; files without a summary or chunk index are read by its
-:class:`~mcap.reader.NonSeekingReader`. The file is memory-mapped, so a corrupt length field
-can make a read come up short but never allocate more than the file holds. Every error of the
-library is re-raised as :class:`BagFormatError` naming the file and the byte offset.
+channels, statistics, chunk indexes), its record size limit set to the file's size; files
+without a chunk index are read front to back by its :class:`~mcap.reader.NonSeekingReader`
+with CRCs validated. Chunks are read as :class:`mcap.records.Chunk` records and checked against
+their CRC, the summary against the footer's (which ``SeekingReader`` does not check). The file
+is memory-mapped, so a corrupt length field can make a read come up short but never allocate
+more than the file holds. Every error of the library is re-raised as :class:`BagFormatError`
+naming the file and the byte offset.
 
 One part is this package's own: the records inside a decompressed chunk are split by
 :func:`_split` (``struct.unpack_from`` over the buffer) instead of
-:func:`mcap.stream_reader.breakup_chunk`, which builds a record object per message. On the
-benchmark bag (250 Hz, five topics) the joint-state topic comes out at 47,000 samples/s
-through ``breakup_chunk`` and 150,000 samples/s through :func:`_split` (2-core VM), and that
-split is most of the time ``read_joint_states`` takes.
+:func:`mcap.stream_reader.breakup_chunk`, which builds a record object per message. On a
+4-minute 250 Hz bag of five topics the joint-state messages come out of the chunks at 270,000
+samples/s through :func:`_split` and 46,000 through ``breakup_chunk`` (2-core VM); with
+``breakup_chunk``, ``read_joint_states`` (135,000 samples/s) would be about three times slower.
 """
 
 from __future__ import annotations
