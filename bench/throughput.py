@@ -7,8 +7,10 @@ the mock's 250 Hz, every topic the mock publishes, written with
 repository), with the configuration ``nullspace-collision analyze`` uses by default
 (identified compensation, the paper's task direction):
 
-* ``decode``: :func:`~nullspace_collision.bag.reader.read_joint_states` (joint states only)
-  and :func:`~nullspace_collision.analysis.read_recording` (joint states and the four
+* ``decode``: :func:`~nullspace_collision.bag.reader.read_joint_states` (joint states only;
+  with its numpy fast path, and with ``decoder='generic'``, rosbags decoding every message,
+  to show what the fast path is worth, both results compared value for value) and
+  :func:`~nullspace_collision.analysis.read_recording` (joint states and the four
   ground-truth topics, aligned), in samples per second;
 * ``engine``: :func:`~nullspace_collision.analysis.run_engine`, the batch engine
   (:meth:`DetectionPipeline.process` in chunks), over the whole hour;
@@ -83,7 +85,7 @@ def stage_costs(pipeline: DetectionPipeline, q: np.ndarray, dq: np.ndarray,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark; return 0 (1 if the engine and the per-sample loop disagree)."""
+    """Run the benchmark; return 0 (1 if the engine and the loop, or the decoders, disagree)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=3600.0,
                         help='length of the generated bag [s] (default: one hour)')
@@ -113,7 +115,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         size = sum(p.stat().st_size for p in bag.iterdir())
         t_js, arrays = best_of(1, lambda: read_joint_states(bag, None, cfg.joint_names))
         samples = len(arrays)
-        del arrays
+        t_generic, generic = best_of(1, lambda: read_joint_states(bag, None, cfg.joint_names,
+                                                                  decoder='generic'))
+        fast_equals_generic = all(
+            np.array_equal(getattr(arrays, f), getattr(generic, f), equal_nan=True)
+            for f in ('stamp_ns', 'log_time_ns', 'position', 'velocity', 'effort'))
+        del arrays, generic
         t_rec, recording = best_of(1, lambda: read_recording(bag, model, cfg.joint_names))
     t_engine, result = best_of(repeat, lambda: run_engine(build_pipeline(cfg, model),
                                                           recording))
@@ -134,6 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     rates = {
         'decode_joint_states': samples / t_js,
+        'decode_joint_states_generic': samples / t_generic,
         'decode_recording_with_truth': samples / t_rec,
         'engine': samples / t_engine,
         'loop': count / t_loop,
@@ -147,13 +155,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         'config': {'source': setup.source, 'gravity': cfg.gravity_compensation,
                    'task_directions': list(cfg.task_directions)},
         'samples_per_s': {k: round(v) for k, v in rates.items()},
-        'seconds': {'decode_joint_states': round(t_js, 3), 'decode_recording': round(t_rec, 3),
+        'seconds': {'decode_joint_states': round(t_js, 3),
+                    'decode_joint_states_generic': round(t_generic, 3),
+                    'decode_recording': round(t_rec, 3),
                     'engine': round(t_engine, 3),
                     'loop': round(t_loop, 3)},
         'loop_samples': count,
         'speedup_engine_over_loop': round(speedup, 1),
         'stage_us_per_sample': stages,
         'engine_equals_loop': same_as_loop,
+        'fast_path_equals_generic': fast_equals_generic,
         'target': {'speedup': TARGET_SPEEDUP, 'samples_per_s': TARGET_RATE,
                    'engine_met': bool(speedup >= TARGET_SPEEDUP
                                       and rates['engine'] >= TARGET_RATE)},
@@ -172,8 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'\nengine / loop = {speedup:.1f}x (target {TARGET_SPEEDUP:g}x); engine '
           f'{rates["engine"]:,.0f} samples/s (target {TARGET_RATE:,.0f})')
     print(f'engine equals the loop on the first {count} samples: {same_as_loop}')
+    print(f'JointState fast path equals rosbags decoding every message: {fast_equals_generic}')
     print(f'wrote {path}')
-    return 0 if same_as_loop else 1
+    return 0 if same_as_loop and fast_equals_generic else 1
 
 
 if __name__ == '__main__':
