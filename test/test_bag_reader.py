@@ -17,7 +17,7 @@ import shutil
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
-from mcap.writer import CompressionType
+from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2.writer import Writer as McapRos2Writer
 import numpy as np
@@ -296,6 +296,35 @@ def test_chunks_without_the_wanted_topic_are_not_decompressed(tmp_path):
     with pytest.raises(BagFormatError, match=f'at byte {first.chunk_start_offset}, Chunk'):
         with open_bag(tmp_path / 'b') as bag:
             list(bag.messages())
+
+
+@pytest.mark.parametrize('index_types', [IndexType.ALL, IndexType.CHUNK, IndexType.NONE])
+@pytest.mark.parametrize('repeat', [True, False])
+@pytest.mark.parametrize('use_chunking', [True, False])
+@pytest.mark.parametrize('use_statistics', [True, False])
+def test_every_summary_layout_of_the_mcap_writer_reads(tmp_path, index_types, repeat,
+                                                       use_chunking, use_statistics):
+    """Any mcap Writer summary layout reads in full (incomplete ones front to back)."""
+    path = tmp_path / 'x.mcap'
+    stamps, q, dq, i = arm_arrays(10)
+    with open(path, 'wb') as stream:
+        writer = McapWriter(stream, chunk_size=300, compression=CompressionType.NONE,
+                            index_types=index_types, repeat_channels=repeat,
+                            repeat_schemas=repeat, use_chunking=use_chunking,
+                            use_statistics=use_statistics)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(JS, 'ros2msg', TS.generate_msgdef(JS, ros_version=2)[0]
+                                        .encode())
+        channel = writer.register_channel('/joint_states', 'cdr', schema)
+        for k, t in enumerate(stamps):
+            writer.add_message(channel, int(t), cdr(js_message(t, XARM, q[k], dq[k], i[k])),
+                               int(t))
+        writer.finish()
+    with open_bag(path) as bag:
+        assert bag.topics['/joint_states'].count == 10 and bag.message_count == 10
+        arrays = read_joint_states(bag)
+    np.testing.assert_array_equal(arrays.position, q)
+    np.testing.assert_array_equal(arrays.stamp_ns, stamps)
 
 
 # -- unrelated topics and types -----------------------------------------------------------------

@@ -111,13 +111,16 @@ class McapFile:
             self._check_summary_crc(size)
         self.schemas: dict[int, Schema] = dict(summary.schemas) if summary else {}
         self.channels: dict[int, Channel] = dict(summary.channels) if summary else {}
-        if summary is not None and summary.chunk_indexes:
-            self._chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-        if summary is not None and summary.statistics is not None and all(
-                c in self.channels for c in summary.statistics.channel_message_counts):
-            self.statistics = summary.statistics
-        else:
-            self.statistics = self._scan()
+        stats = summary.statistics if summary else None
+        indexes = summary.chunk_indexes if summary else []
+        used = set(stats.channel_message_counts) if stats else set()
+        for index in indexes:
+            used.update(index.message_index_offsets)
+        if indexes and self.channels and used <= set(self.channels) and all(
+                c.schema_id in self.schemas for c in self.channels.values() if c.schema_id):
+            self._chunks = sorted(indexes, key=lambda c: c.chunk_start_offset)
+        # Without a complete summary, schemas and channels are met as the file is read.
+        self.statistics = stats if stats is not None and self._chunks else self._scan()
 
     def _check_summary_crc(self, size: int) -> None:
         """Check the Footer's summary CRC, which mcap's SeekingReader does not."""
@@ -209,7 +212,7 @@ class McapFile:
                     yield channel.id, message.log_time, message.data
 
     def _scan(self) -> Statistics:
-        """Count the messages of a file whose summary has no statistics."""
+        """Count the messages of a file whose summary lacks statistics or is incomplete."""
         counts: dict[int, int] = {}
         times: list[int] = []
         for channel_id, log_time, _ in self.messages():
