@@ -2,10 +2,10 @@
 """Read rosbag2 MCAP bags as users have them: split, compressed, with unrelated topics.
 
 A bag is a directory with ``metadata.yaml`` (versions 4 to 9) and the ``.mcap`` files it lists,
-or a bare ``.mcap`` file. The reader opens the listed MCAP files itself and takes topics,
-types, QoS and counts from them, never from ``metadata.yaml`` (rosbags' directory reader
-matches the two and silently yields nothing when their QoS differ, which happens with bags
-written by rosbag2 itself).
+or a bare ``.mcap`` file. The reader opens the listed MCAP files with the ``mcap`` library
+(:mod:`.mcap_file`) and takes topics, types and counts from them, never from
+``metadata.yaml`` (rosbags' directory reader matches the two and silently yields nothing when
+their QoS differ, which happens with bags written by rosbag2 itself).
 
 Messages are decoded with a rosbags type store built from the definition stored in the bag
 (the MCAP schema, ``ros2msg`` or ``ros2idl``), so a bag decodes as it was recorded. JointState
