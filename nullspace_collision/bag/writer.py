@@ -24,12 +24,12 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 import numpy as np
 from numpy.typing import ArrayLike
-from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
 from ..exceptions import BagFormatError, DimensionMismatch, InvalidValue
-from .cdr import encode_joint_states
+from .arrays import JOINT_STATE
 from .definitions import bag_typestore, jazzy_typestore, message_definition, same_definition
+from .messages import encode_joint_states, to_message
 from .metadata import (
     DEFAULT_QOS,
     METADATA_FILE,
@@ -46,6 +46,7 @@ __all__ = [
     'BagWriter',
 ]
 
+
 #: Uncompressed chunk size [byte] at which a chunk is closed (libmcap's default, which
 #: ``ros2 bag record`` uses).
 DEFAULT_CHUNK_SIZE = 768 * 1024
@@ -56,8 +57,6 @@ MIN_FILE_SIZE = 1024
 #: The MCAP header's library field.
 LIBRARY = 'nullspace_collision.bag'
 
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-
 Compression = Literal['zstd', 'lz4'] | None
 
 _COMPRESSION = {
@@ -66,14 +65,6 @@ _COMPRESSION = {
     None: CompressionType.NONE,
     'none': CompressionType.NONE,
 }
-
-_NUMPY = {
-    'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8,
-    'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
-    'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64, 'float32': np.float32,
-    'float64': np.float64,
-}
-
 
 @dataclass
 class _Topic:
@@ -392,7 +383,7 @@ class BagWriter:
         self._add(entry, stamp, data)
 
     def _serialize(self, topic: _Topic, message: Any) -> bytes:
-        obj = _to_message(topic.store, topic.msgtype, message, 'message')
+        obj = to_message(topic.store, topic.msgtype, message)
         try:
             return bytes(topic.store.serialize_cdr(obj, topic.msgtype))
         except Exception as err:  # rosbags raises struct.error, ValueError... on bad values
@@ -455,71 +446,3 @@ class BagWriter:
         for k in range(rows.shape[0]):
             self._add(entry, int(times[k]), rows[k].tobytes())
 
-
-def _to_message(store: Typestore, msgtype: str, value: Any, where: str) -> Any:
-    """Build the type store's message object from a dict or an object with attributes."""
-    if isinstance(value, store.types[msgtype]):
-        return value
-    fields = store.fielddefs[msgtype][1]
-    names = [n for n, _ in fields]
-    if isinstance(value, Mapping):
-        extra = sorted(set(value) - set(names))
-        if extra:
-            raise InvalidValue(f'{where}.{extra[0]}', 'an unknown field',
-                               f'a field of {msgtype} ({", ".join(names)})')
-    kwargs = {}
-    for name, desc in fields:
-        if isinstance(value, Mapping):
-            if name not in value:
-                raise InvalidValue(f'{where}.{name}', 'missing', f'every field of {msgtype}')
-            item = value[name]
-        elif hasattr(value, name):
-            item = getattr(value, name)
-        else:
-            raise InvalidValue(where, type(value).__name__,
-                               f'a dict or an object with the fields of {msgtype}')
-        kwargs[name] = _to_field(store, desc, item, f'{where}.{name}')
-    return store.types[msgtype](**kwargs)
-
-
-def _to_field(store: Typestore, desc: Any, value: Any, where: str) -> Any:
-    kind, detail = desc
-    if kind == Nodetype.NAME:
-        return _to_message(store, detail, value, where)
-    if kind == Nodetype.BASE:
-        base = detail[0]
-        if base in ('string', 'bounded_string'):
-            if not isinstance(value, str):
-                raise InvalidValue(where, repr(value), 'a string')
-            return value
-        if base == 'bool':
-            if not isinstance(value, bool | np.bool_):
-                raise InvalidValue(where, repr(value), 'true or false')
-            return bool(value)
-        if base.startswith('float'):
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-                raise InvalidValue(where, repr(value), f'a number ({base})')
-            return float(value)
-        if isinstance(value, bool) or not isinstance(value, int | np.integer):
-            raise InvalidValue(where, repr(value), f'an integer ({base})')
-        return int(value)
-    inner, size = detail
-    arr: Any
-    if inner[0] == Nodetype.BASE and inner[1][0] in _NUMPY:
-        dtype = _NUMPY[inner[1][0]]
-        try:
-            if isinstance(value, bytes | bytearray):
-                arr = np.frombuffer(bytes(value), dtype=np.uint8).astype(dtype)
-            else:
-                arr = np.asarray(value, dtype=dtype).reshape(-1)
-        except (TypeError, ValueError) as err:
-            raise InvalidValue(where, repr(value)[:60], f'a sequence of {inner[1][0]}') from err
-    else:
-        if isinstance(value, str | bytes) or not hasattr(value, '__len__'):
-            raise InvalidValue(where, repr(value)[:60], 'a sequence')
-        arr = [_to_field(store, inner, v, f'{where}[{k}]') for k, v in enumerate(value)]
-    if kind == Nodetype.ARRAY and len(arr) != size:
-        raise InvalidValue(where, f'{len(arr)} elements', f'exactly {size}')
-    if kind == Nodetype.SEQUENCE and size and len(arr) > size:
-        raise InvalidValue(where, f'{len(arr)} elements', f'at most {size}')
-    return arr
