@@ -149,9 +149,22 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'along them are ignored (empty: the full task space)', live=True),
     ParameterSpec('task_frame', 'str', 'base', 'axes of task_directions: base (base-aligned) '
                   'or tool (TCP axes, rotating with the tool)', choices=('base', 'tool')),
+    ParameterSpec('projection', 'str', 'paper',
+                  "how the tool force along V is removed: paper (the paper's oblique projector "
+                  'E - J^T V G^-1 V^T (J^+)^T) or orthogonal (least squares: the same null '
+                  'space, gain 1 in every posture)', choices=('paper', 'orthogonal')),
+    ParameterSpec('statistic', 'str', 'norm',
+                  'what the threshold applies to: norm (of tau_n, N*m) or whitened (the '
+                  'Mahalanobis norm of the generalised least-squares residual with '
+                  'noise_covariance; needs projection orthogonal)', choices=('norm', 'whitened')),
+    ParameterSpec('noise_covariance', 'floats', [],
+                  'covariance of tau_ext without contact, flattened n x n in joint_names order '
+                  "(from calibrate); needed by statistic 'whitened'",
+                  number=NumberRange(unit='N²·m²')),
     ParameterSpec('threshold', 'float', PAPER_THRESHOLD,
-                  'collision threshold sigma on the norm of tau_n (paper: 1.2 x the largest '
-                  'collision-free norm)', live=True, number=THRESHOLD_RANGE),
+                  'collision threshold sigma on the statistic (paper: 1.2 x the largest '
+                  'collision-free norm of tau_n [N*m]; whitened: dimensionless)', live=True,
+                  number=THRESHOLD_RANGE),
     ParameterSpec('effort_unit', 'str', 'torque', 'what joint_states.effort holds: current '
                   '[A] (times torque_constants) or torque [N*m]',
                   choices=('current', 'torque')),
@@ -319,6 +332,7 @@ class DetectorConfig:
         if not out['tip_frame']:
             raise InvalidValue('tip_frame', "''", 'a frame name of the URDF')
         _check_directions(out['task_directions'], n)
+        _check_statistic(out, n)
         _check_efforts(out, n)
         _check_files(out, base_dir)
         return cls(**out, source=source)
@@ -416,6 +430,24 @@ def _check_directions(flat: tuple[float, ...], joints: int) -> None:
         raise InvalidValue('task_directions', list(flat),
                            f'fewer than {joints} directions (m < n): with {v.shape[0]} a tool '
                            f'force explains every torque and nothing can be detected')
+
+
+def _check_statistic(out: dict[str, Any], n: int) -> None:
+    covariance = out['noise_covariance']
+    if out['statistic'] != 'whitened':
+        if covariance:
+            raise InvalidValue('noise_covariance', f'{len(covariance)} numbers',
+                               "nothing unless statistic is 'whitened' (set statistic: "
+                               'whitened, or leave noise_covariance empty)')
+        return
+    if out['projection'] != 'orthogonal':
+        raise InvalidValue('projection', repr(out['projection']),
+                           "'orthogonal' with statistic 'whitened' (the generalised least "
+                           'squares is the orthogonal projection in whitened coordinates)')
+    if len(covariance) != n * n:
+        raise InvalidValue('noise_covariance', f'{len(covariance)} numbers',
+                           f"{n * n} numbers (n x n, joint_names order) for statistic "
+                           "'whitened': calibrate --statistic whitened writes them")
 
 
 def _check_efforts(out: dict[str, Any], n: int) -> None:
@@ -601,9 +633,21 @@ def build_pipeline(config: DetectorConfig, model: RobotModel | None = None) -> D
     """
     model = build_model(config) if model is None else model
     estimator = build_estimator(config, model)
+    covariance = None
+    if config.statistic == 'whitened':
+        order = model.joint_index(config.joint_names)
+        n = len(order)
+        given = np.asarray(config.noise_covariance, dtype=float).reshape(n, n)
+        covariance = np.empty((n, n))
+        covariance[np.ix_(order, order)] = given
+    projection = 'whitened' if config.statistic == 'whitened' else config.projection
     try:
-        projector = NullSpaceProjector(6, model.n, config.directions)
+        projector = NullSpaceProjector(6, model.n, config.directions, projection=projection,
+                                       noise_covariance=covariance)
     except NullspaceCollisionError as err:
+        if getattr(err, 'field', '') == 'noise_covariance':
+            raise InvalidValue('noise_covariance', f'{len(config.noise_covariance)} numbers',
+                               str(err)) from err
         raise InvalidValue('task_directions', list(config.task_directions), str(err)) from err
     detector = CollisionDetector(config.threshold, config.debounce_samples, config.latch)
     return DetectionPipeline(model, estimator, projector, detector,

@@ -149,6 +149,11 @@ def test_bad_values_name_the_parameter_and_value(name: str, value: object) -> No
       'friction_s': [0.1] * 6}, 'friction_alpha'),
     ({'friction_compensation': True, 'torque_constants': [1.0] * 6,
       'friction_s': [-0.1] * 6, 'friction_alpha': [50.0] * 6}, 'friction_s'),
+    ({'statistic': 'whitened', 'projection': 'orthogonal'}, 'noise_covariance'),
+    ({'statistic': 'whitened', 'noise_covariance': [1.0] * 36}, 'projection'),
+    ({'noise_covariance': [1.0] * 36}, 'noise_covariance'),
+    ({'statistic': 'whitened', 'projection': 'orthogonal', 'noise_covariance': [1.0] * 30},
+     'noise_covariance'),
     ({'gravity_compensation': 'identified'}, 'gravity_parameters'),
     ({'gravity_compensation': 'identified', 'gravity_parameters': 'no/such/file.yaml'},
      'gravity_parameters'),
@@ -331,3 +336,31 @@ def test_identified_file_for_another_arm(tmp_path: Path) -> None:
     config = make(gravity_compensation='identified', gravity_parameters=str(file))
     with pytest.raises(ConfigError, match='^gravity_parameters: .*other.yaml'):
         build_pipeline(config)
+
+
+def test_noise_covariance_follows_joint_names_into_model_order() -> None:
+    """A covariance given in joint_names order reaches the core in the URDF's joint order."""
+    names = [f'joint{i}' for i in (6, 5, 4, 3, 2, 1)]
+    diagonal = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])  # per joint of ``names``
+    covariance = np.diag(diagonal)
+    covariance[0, 1] = covariance[1, 0] = 0.5  # joint6 with joint5
+    pipe = build_pipeline(make(joint_names=names, statistic='whitened', projection='orthogonal',
+                               noise_covariance=covariance.ravel().tolist()))
+    got = pipe.projector.noise_covariance
+    np.testing.assert_allclose(np.diag(got), diagonal[::-1], rtol=1e-12)
+    assert got[5, 4] == pytest.approx(0.5) and got[0, 1] == pytest.approx(0.0, abs=1e-15)
+    assert pipe.projector.projection == 'whitened'
+
+
+def test_a_covariance_that_is_not_positive_definite_is_refused() -> None:
+    """A noise_covariance with a negative eigenvalue stops the build, naming the parameter."""
+    bad = -np.eye(6)
+    with pytest.raises(InvalidValue, match='^noise_covariance.*positive definite'):
+        build_pipeline(make(statistic='whitened', projection='orthogonal',
+                            noise_covariance=bad.ravel().tolist()))
+
+
+def test_orthogonal_projection_builds_a_gain_one_pipeline() -> None:
+    """projection: orthogonal gives the orthogonal projector (gain 1) with the norm statistic."""
+    pipe = build_pipeline(make(projection='orthogonal'))
+    assert pipe.projector.projection == 'orthogonal' and pipe.projector.whitening is None

@@ -28,6 +28,8 @@ from nullspace_collision.exceptions import (
 REPO = Path(__file__).resolve().parents[1]
 PAPER_V = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]]).T
 K_TAU = np.array([10.0, 10.0, 6.4, 6.4, 6.4, 4.0])
+#: A noise covariance with correlated joints and unequal scales [N²·m²].
+NOISE_COVARIANCE = np.diag([0.4, 0.5, 0.3, 0.1, 0.1, 0.05]) ** 2 + 0.002
 
 
 @cache
@@ -39,14 +41,17 @@ def model() -> RobotModel:
 def pipeline(*, frame: str = 'base', directions: np.ndarray | None = PAPER_V,
              threshold: float = 2.0, debounce: int = 1, latch: bool = False,
              current: bool = False, friction: bool = False,
-             gain_limit: float = 5.0) -> DetectionPipeline:
+             gain_limit: float = 5.0, projection: str = 'paper') -> DetectionPipeline:
     """Return a pipeline on the xArm 6 with the given settings."""
     m = model()
     fric = FrictionParameters.create(6, np.full(6, 0.3), np.full(6, 50.0)) if friction else None
     estimator = TorqueEstimator(
         m, effort_unit='current' if current else 'torque',
         torque_constants=K_TAU if (current or friction) else None, friction=fric)
-    return DetectionPipeline(m, estimator, NullSpaceProjector(6, 6, directions),
+    covariance = NOISE_COVARIANCE if projection == 'whitened' else None
+    projector = NullSpaceProjector(6, 6, directions, projection=projection,  # type: ignore[arg-type]
+                                   noise_covariance=covariance)
+    return DetectionPipeline(m, estimator, projector,
                              CollisionDetector(threshold, debounce, latch),
                              task_frame=frame, gain_limit=gain_limit)  # type: ignore[arg-type]
 
@@ -190,15 +195,21 @@ def test_bad_norms_raise_and_leave_state() -> None:
 
 # -- DetectionPipeline ---------------------------------------------------------------------------
 @pytest.mark.parametrize('frame', ['base', 'tool'])
-@pytest.mark.parametrize(('current', 'friction'), [(False, False), (True, True)])
-def test_step_equals_process(frame: str, current: bool, friction: bool) -> None:
+@pytest.mark.parametrize(('current', 'friction', 'projection'), [
+    (False, False, 'paper'), (True, True, 'paper'), (True, False, 'orthogonal'),
+    (False, True, 'whitened')])
+def test_step_equals_process(frame: str, current: bool, friction: bool,
+                             projection: str) -> None:
     """step() over a sequence gives process()'s numbers to 1e-12 and the same decisions."""
     rng = np.random.default_rng(11)
     q = regular_postures(rng, 40)
     dq = rng.normal(0.0, 0.3, (40, 6))
     effort = rng.normal(0.0, 1.5, (40, 6))
-    one = pipeline(frame=frame, current=current, friction=friction, debounce=2, latch=False)
-    two = pipeline(frame=frame, current=current, friction=friction, debounce=2, latch=False)
+    settings = {'frame': frame, 'current': current, 'friction': friction, 'debounce': 2,
+                'latch': False, 'projection': projection,
+                'threshold': 4.0 if projection == 'whitened' else 2.0}
+    one = pipeline(**settings)  # type: ignore[arg-type]
+    two = pipeline(**settings)  # type: ignore[arg-type]
     steps = [one.step(q[k], dq[k], effort[k]) for k in range(40)]
     batch = two.process(q, dq, effort)
     assert len(batch) == 40
@@ -206,6 +217,10 @@ def test_step_equals_process(frame: str, current: bool, friction: bool) -> None:
     np.testing.assert_allclose([s.tau_n for s in steps], batch.tau_n, rtol=0, atol=1e-12)
     np.testing.assert_allclose([s.norm for s in steps], batch.norm, rtol=0, atol=1e-12)
     np.testing.assert_allclose([s.gain for s in steps], batch.gain, rtol=0, atol=1e-12)
+    np.testing.assert_allclose([s.statistic for s in steps], batch.statistic, rtol=0,
+                               atol=1e-12)
+    if projection != 'whitened':
+        np.testing.assert_array_equal(batch.statistic, batch.norm)
     np.testing.assert_allclose([s.threshold for s in steps], batch.threshold, rtol=0,
                                atol=1e-12)
     assert [s.collision for s in steps] == list(batch.collision)
@@ -366,3 +381,26 @@ def test_pipeline_parts_must_match() -> None:
                           task_frame='world')  # type: ignore[arg-type]
     with pytest.raises(InvalidValue, match='gain_limit'):
         DetectionPipeline(m, est, NullSpaceProjector(6, 6, PAPER_V), det, gain_limit=0.5)
+
+
+def test_whitened_pipeline_decides_on_the_mahalanobis_norm() -> None:
+    """With the whitened projection the threshold applies to ||L^-1 tau_n||, not ||tau_n||."""
+    rng = np.random.default_rng(12)
+    q = regular_postures(rng, 30)
+    effort = model().gravity(q) + rng.normal(0.0, 0.5, (30, 6))  # tau_ext: the noise alone
+    pipe = pipeline(projection='whitened', threshold=3.0)
+    batch = pipe.process(q, np.zeros((30, 6)), effort)
+    whitening = np.linalg.inv(np.linalg.cholesky(NOISE_COVARIANCE))
+    expected = np.linalg.norm(batch.tau_n @ whitening.T, axis=1)
+    np.testing.assert_allclose(batch.statistic, expected, rtol=1e-12)
+    assert list(batch.collision) == list(expected > 3.0)
+    assert np.any(batch.collision != (batch.norm > 3.0))  # a different decision than the norm's
+    assert np.all(batch.gain == 1.0) and not np.any(batch.degraded)
+
+
+def test_set_directions_keeps_the_projection_and_covariance() -> None:
+    """A live change of the task directions keeps the whitened projection and its covariance."""
+    pipe = pipeline(projection='whitened')
+    pipe.set_directions(np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]).T)
+    assert pipe.projector.projection == 'whitened'
+    np.testing.assert_allclose(pipe.projector.noise_covariance, NOISE_COVARIANCE, atol=1e-15)

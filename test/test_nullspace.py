@@ -393,3 +393,115 @@ def test_conditioning_of_an_orthogonal_projection_has_gain_one() -> None:
     assert np.allclose(cond.gain, 1.0, atol=1e-9)
     assert np.all(cond.sigma_min >= SIGMA_FLOOR)
     assert np.all(np.isfinite(cond.condition_number))
+
+
+# -- the orthogonal and whitened projections ----------------------------------------------------
+def random_covariance(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Return a random symmetric positive definite n x n covariance with mixed scales."""
+    a = rng.normal(size=(n, n)) * rng.uniform(0.05, 2.0, size=n)
+    return a @ a.T + 1e-3 * np.eye(n)
+
+
+@pytest.mark.parametrize('name', ['xarm6', 'xarm7'])
+@pytest.mark.parametrize('m', [1, 2])
+def test_orthogonal_projection_is_the_least_squares_residual(name: str, m: int) -> None:
+    """'orthogonal': P = E - X X^+ (X = J^T V), symmetric, idempotent, gain 1, P X = 0."""
+    model = robot(name)
+    rng = np.random.default_rng(1000 + m)
+    q = regular_configurations(model, rng, 20)
+    v = oblique_directions(rng, m)
+    jac = model.jacobian(q)
+    proj = NullSpaceProjector(6, model.n, v, projection='orthogonal')
+    p, gain = proj.projector_with_gain(jac)
+    x = np.swapaxes(jac, -1, -2) @ v
+    expected = np.eye(model.n) - x @ np.linalg.pinv(x)
+    np.testing.assert_allclose(p, expected, atol=1e-10)
+    np.testing.assert_allclose(p, np.swapaxes(p, -1, -2), atol=1e-10)
+    np.testing.assert_allclose(p @ p, p, atol=1e-10)
+    np.testing.assert_allclose(p @ x, 0.0, atol=1e-9)
+    assert np.all(gain == 1.0)
+    np.testing.assert_allclose(np.linalg.svd(p, compute_uv=False)[:, 0], 1.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('m', [1, 2])
+def test_the_three_projections_share_their_null_space(m: int) -> None:
+    """Each removes exactly J^T V x: applied after any other, the orthogonal one is unchanged."""
+    model = robot('xarm6')
+    rng = np.random.default_rng(1100 + m)
+    q = regular_configurations(model, rng, 10)
+    v = oblique_directions(rng, m)
+    jac = model.jacobian(q)
+    sigma = random_covariance(rng, model.n)
+    ortho = NullSpaceProjector(6, 6, v, projection='orthogonal').projector(jac)
+    for other in (NullSpaceProjector(6, 6, v).projector(jac),
+                  NullSpaceProjector(6, 6, v, projection='whitened',
+                                     noise_covariance=sigma).projector(jac)):
+        np.testing.assert_allclose(ortho @ other, ortho, atol=1e-8)
+        np.testing.assert_allclose(other @ (np.swapaxes(jac, -1, -2) @ v), 0.0, atol=1e-8)
+        np.testing.assert_allclose(other @ other, other, atol=1e-8)
+
+
+def test_whitened_projection_is_the_generalised_least_squares_residual() -> None:
+    """'whitened': tau_n = tau - X x_gls, x_gls = argmin (tau - X x)^T Sigma^-1 (tau - X x)."""
+    model = robot('xarm6')
+    rng = np.random.default_rng(1200)
+    q = regular_configurations(model, rng, 15)
+    v = oblique_directions(rng, 2)
+    sigma = random_covariance(rng, 6)
+    proj = NullSpaceProjector(6, 6, v, projection='whitened', noise_covariance=sigma)
+    tau = rng.normal(size=(15, 6))
+    tau_n = proj.torque(model.jacobian(q), tau)
+    low = np.linalg.cholesky(sigma)
+    for k in range(15):
+        x = model.jacobian(q[k]).T @ v
+        xw, tw = np.linalg.solve(low, x), np.linalg.solve(low, tau[k])
+        x_gls = np.linalg.lstsq(xw, tw, rcond=None)[0]
+        np.testing.assert_allclose(tau_n[k], tau[k] - x @ x_gls, atol=1e-9)
+    np.testing.assert_allclose(proj.whitening @ low, np.eye(6), atol=1e-10)
+    np.testing.assert_allclose(proj.noise_covariance, sigma, rtol=1e-12, atol=1e-12)
+    assert np.all(proj.gain(model.jacobian(q)) == 1.0)
+
+
+def test_whitened_statistic_is_chi_square_under_its_noise_model() -> None:
+    """Gaussian torques with covariance Sigma give E[||L^-1 tau_n||^2] = n - m (to 3 %)."""
+    model = robot('xarm6')
+    rng = np.random.default_rng(1300)
+    q = regular_configurations(model, rng, 4000)
+    v = oblique_directions(rng, 1)
+    sigma = random_covariance(rng, 6)
+    proj = NullSpaceProjector(6, 6, v, projection='whitened', noise_covariance=sigma)
+    tau = rng.multivariate_normal(np.zeros(6), sigma, size=4000)
+    tau_n = proj.torque(model.jacobian(q), tau)
+    d2 = np.sum((tau_n @ proj.whitening.T) ** 2, axis=1)
+    assert d2.mean() == pytest.approx(5.0, rel=0.03)
+    assert np.var(d2) == pytest.approx(2 * 5.0, rel=0.15)  # chi-square: variance 2 (n - m)
+
+
+def test_orthogonal_gain_stays_one_at_the_wrist_singularity() -> None:
+    """Where the paper's projector's gain passes 1e4, the orthogonal one stays at exactly 1."""
+    model = robot('xarm6')
+    v = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]]).T
+    q = wrist_singularity(model, np.array([0.3, -0.5, -1.0, 0.7, 0.4, 0.4]))
+    q[4] += 1e-5
+    jac = model.jacobian(q)
+    assert float(NullSpaceProjector(6, 6, v).gain(jac)) > 1e4
+    proj = NullSpaceProjector(6, 6, v, projection='orthogonal')
+    p, gain = proj.projector_with_gain(jac)
+    assert float(gain) == 1.0 and np.linalg.norm(p, 2) == pytest.approx(1.0, abs=1e-9)
+    assert float(proj.conditioning(jac).gain) == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize('kwargs, words', [
+    ({'projection': 'oblique'}, "projection: 'oblique'"),
+    ({'projection': 'whitened'}, 'noise_covariance: None'),
+    ({'projection': 'whitened', 'noise_covariance': np.eye(5)},
+     r'noise_covariance: expected shape \(6, 6\)'),
+    ({'projection': 'whitened', 'noise_covariance': np.triu(np.ones((6, 6)))}, 'asymmetric'),
+    ({'projection': 'whitened', 'noise_covariance': -np.eye(6)}, 'not positive definite'),
+    ({'projection': 'whitened', 'noise_covariance': np.full((6, 6), np.nan)}, 'finite'),
+    ({'projection': 'orthogonal', 'noise_covariance': np.eye(6)}, "unless the projection is"),
+])
+def test_bad_projection_settings_name_the_problem(kwargs, words) -> None:
+    """Unknown projections and bad covariances are refused with the field named."""
+    with pytest.raises(NullspaceCollisionError, match=words):
+        NullSpaceProjector(6, 6, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], **kwargs)

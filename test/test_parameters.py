@@ -18,8 +18,9 @@ def test_descriptors_follow_the_declaration() -> None:
         assert d.read_only is (not spec.live) and d.dynamic_typing
     threshold = descriptor(SPECS['threshold'])
     assert threshold.description.endswith('[N·m]')
-    (span,) = threshold.floating_point_range
-    assert (span.from_value, span.to_value) == (0.0, 1.0e4)
+    assert not threshold.floating_point_range  # no upper cap: ROS ranges need both ends
+    (span,) = descriptor(SPECS['gain_limit']).floating_point_range
+    assert (span.from_value, span.to_value) == (1.0, 1.0e6)
     (steps,) = descriptor(SPECS['debounce_samples']).integer_range
     assert (steps.from_value, steps.to_value, steps.step) == (1, 10_000, 1)
     assert not descriptor(SPECS['tcp_offset']).floating_point_range

@@ -423,7 +423,10 @@ class DetectionPipeline:
             DimensionMismatch, InvalidValue, NoStaticRedundancy: bad directions; the old
                 ones stay in use.
         """
-        self.projector = NullSpaceProjector(6, self.model.n, directions)
+        old = self._projector
+        self.projector = NullSpaceProjector(6, self.model.n, directions,
+                                            projection=old.projection,
+                                            noise_covariance=old.noise_covariance)
 
     @property
     def gain_limit(self) -> float:

@@ -240,6 +240,13 @@ class NullSpaceProjector:
             matrix.setflags(write=False)
         return whitening, low
 
+    @property
+    def noise_covariance(self) -> FloatArray | None:
+        """The noise covariance ``L L^T`` (n, n) of ``'whitened'``, else None."""
+        if self._colouring is None:
+            return None
+        return np.asarray(self._colouring @ self._colouring.T)
+
     def _check_jacobian(self, jacobian: ArrayLike) -> FloatArray:
         jac = np.asarray(jacobian, dtype=float)
         if jac.ndim < 2 or jac.shape[-2:] != (self.task_dim, self.joints):
