@@ -93,16 +93,17 @@ def calibrated_threshold(config: DetectorConfig, scenario: str = CALIBRATION_SCE
     Returns:
         ``threshold`` [N·m], ``max_norm`` [N·m], ``samples``, ``excluded``, ``seed``.
     """
-    from .calibration import calibration_from_norms
+    from .calibration import calibration_from_norms, guarded_statistic
     from .config import build_pipeline
     from .sim import Simulator
 
     calibration_seed = seed + CALIBRATION_SEED_OFFSET
     run = Simulator(scenario, seed=calibration_seed, rate_hz=rate_hz).run()
     free = ~run.collision
-    batch = build_pipeline(config).process(run.q[free], run.dq[free], run.effort[free])
-    cal = calibration_from_norms(run.t[free], batch.norm, factor=PAPER_SAFETY_FACTOR,
-                                 gain=batch.gain, excluded=int(np.count_nonzero(~free)))
+    values, gain, _ = guarded_statistic(build_pipeline(config), run.q[free], run.dq[free],
+                                        run.effort[free])
+    cal = calibration_from_norms(run.t[free], values, factor=PAPER_SAFETY_FACTOR, gain=gain,
+                                 excluded=int(np.count_nonzero(~free)))
     return {'threshold': float(cal.paper_threshold), 'max_norm': float(cal.max_norm),
             'samples': cal.samples, 'excluded': cal.excluded, 'seed': calibration_seed}
 

@@ -12,7 +12,16 @@ configuration exactly as the node builds it) over the bag and prints two thresho
 side:
 
 - the paper's rule, ``factor x max ||tau_n||`` (Okabe and Honda 2026, §4: 1.2 x 6 N·m);
-- a quantile rule, ``factor x q-quantile of ||tau_n||`` (99.9th percentile by default).
+- a quantile rule, ``factor x q-quantile of ||tau_n||`` (99.9th percentile by default);
+- with ``--statistic whitened``, the chi-square rule on the whitened statistic.
+
+Both are computed on the statistic as the detector's threshold sees it: divided by the
+conditioning guard's ``max(1, gain / gain_limit)`` (:mod:`nullspace_collision.calibration`),
+so a threshold calibrated here never flags a calibration sample, near a singularity or not.
+``--statistic whitened`` first estimates the noise covariance of ``tau_ext`` on the bag
+(:func:`~nullspace_collision.calibration.noise_covariance`) and calibrates the whitened
+statistic of the generalised least-squares residual with it; ``--write`` then also writes
+``statistic``, ``projection`` and ``noise_covariance``.
 
 Why a quantile beside the maximum: the maximum of a finite recording is one sample; it grows
 with the recording's length and is set by its single worst moment (one velocity reversal at an
@@ -42,11 +51,17 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from ..calibration import Calibration, calibration_from_norms
+from ..calibration import (
+    CHI2_LEVEL,
+    Calibration,
+    calibration_from_norms,
+    guarded_statistic,
+    noise_covariance,
+)
 from ..compensation_file import identified_overrides
 from ..config import DetectorConfig, build_model, build_pipeline, load_detector_config
 from ..core.compensation import VelocityEstimator
-from ..core.detector import PAPER_SAFETY_FACTOR, DetectionPipeline
+from ..core.detector import PAPER_SAFETY_FACTOR
 from ..core.model import RobotModel
 from ..exceptions import BagFormatError, ConfigError, InvalidValue
 
@@ -54,7 +69,6 @@ __all__ = [
     'calibrate',
     'command',
     'format_calibration',
-    'null_space_norms',
     'register',
     'write_parameters',
     'write_threshold',
@@ -64,20 +78,6 @@ FloatArray = NDArray[np.float64]
 
 #: Time constant of the causal velocity filter used when a bag has no velocities [s].
 VELOCITY_TIME_CONSTANT = 0.01
-
-
-def null_space_norms(pipeline: DetectionPipeline, q: Any, dq: Any,
-                     effort: Any) -> tuple[FloatArray, FloatArray]:
-    """Return ``||tau_n||`` [N·m] and the projector gain for a batch, via the detector pipeline.
-
-    Args:
-        pipeline: the detector's pipeline (model order of joints).
-        q: positions [rad], (T, n).
-        dq: velocities [rad/s], (T, n).
-        effort: motor currents [A] or torques [N·m], (T, n).
-    """
-    torques = pipeline.torques(q, dq, effort)
-    return np.asarray(torques.norm, dtype=float), np.asarray(torques.gain, dtype=float)
 
 
 def _ground_truth_collision(bag: Path, stamps: NDArray[np.int64],
@@ -113,10 +113,19 @@ def _config(params: str | None, config: str | None, write: str | None) -> Detect
     return cfg
 
 
+def _whitened(cfg: DetectorConfig, model: RobotModel, tau_ext: FloatArray) -> DetectorConfig:
+    """Return ``cfg`` switched to the whitened statistic with the covariance of ``tau_ext``."""
+    order = model.joint_index(cfg.joint_names)
+    sigma = noise_covariance(tau_ext)[np.ix_(order, order)]  # joint_names order
+    return cfg.with_changes({'statistic': 'whitened', 'projection': 'orthogonal',
+                             'noise_covariance': sigma.ravel().tolist()})
+
+
 def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999,
               params: str | None = None, config: str | None = None, topic: str | None = None,
-              use_ground_truth: bool = True) -> tuple[Calibration, DetectorConfig]:
-    """Compute both threshold rules over a collision-free bag.
+              use_ground_truth: bool = True, statistic: str | None = None,
+              chi2_level: float = CHI2_LEVEL) -> tuple[Calibration, DetectorConfig]:
+    """Compute the threshold rules over a collision-free bag.
 
     Args:
         bag: the recording (rosbag2 MCAP).
@@ -128,13 +137,20 @@ def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile:
         topic: the JointState topic.
         use_ground_truth: leave out samples that the bag's ``.../ground_truth/collision``
             topic marks as collisions (recordings of the mock).
+        statistic: ``'whitened'`` estimates the noise covariance on the bag and calibrates
+            the whitened statistic (adds the chi-square rule); ``'norm'`` the norm; None the
+            configuration's own.
+        chi2_level: the chi-square rule's per-sample false-alarm probability.
 
     Returns:
-        The calibration and the detector configuration used.
+        The calibration and the detector configuration used (with the estimated covariance
+        for ``'whitened'``).
     """
     from ..bag.reader import read_joint_states
 
     cfg = _config(params, config, None)
+    if statistic == 'norm' and cfg.statistic != 'norm':
+        cfg = cfg.with_changes({'statistic': 'norm', 'noise_covariance': []})
     model: RobotModel = build_model(cfg)
     pipeline = build_pipeline(cfg, model)
     arrays = read_joint_states(bag, topic, cfg.joint_names)
@@ -157,10 +173,16 @@ def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile:
         truth = _ground_truth_collision(Path(bag), arrays.stamp_ns, arrays.log_time_ns)
         if truth is not None:
             keep = ~truth
-    norms, gain = null_space_norms(pipeline, q[keep], dq[keep], effort[keep])
+    values, gain, tau_ext = guarded_statistic(pipeline, q[keep], dq[keep], effort[keep])
+    if statistic == 'whitened':
+        cfg = _whitened(cfg, model, tau_ext)
+        pipeline = build_pipeline(cfg, model)
+        values, gain, _ = guarded_statistic(pipeline, q[keep], dq[keep], effort[keep])
+    dof = model.n - pipeline.projector.task_rank if cfg.statistic == 'whitened' else None
     t = (arrays.stamp_ns[keep] - arrays.stamp_ns[0]) * 1e-9
-    result = calibration_from_norms(t, norms, factor=factor, quantile=quantile, gain=gain,
-                                    excluded=int(np.count_nonzero(~keep)))
+    result = calibration_from_norms(t, values, factor=factor, quantile=quantile, gain=gain,
+                                    excluded=int(np.count_nonzero(~keep)), dof=dof,
+                                    chi2_level=chi2_level)
     return result, cfg
 
 
@@ -170,22 +192,28 @@ def format_calibration(cal: Calibration, cfg: DetectorConfig, bag: str, rule: st
     gravity: str = cfg.gravity_compensation
     if gravity == 'identified':
         gravity += f' ({Path(cfg.gravity_parameters).name})'
+    unit = '' if cfg.statistic == 'whitened' else ' N·m'
+    name = 'whitened statistic' if cfg.statistic == 'whitened' else '||tau_n||'
     lines = [
         f'calibrate {Path(bag).name}: {cal.samples} collision-free samples over '
         f'{cal.duration:.1f} s' + (f' ({cal.excluded} ground-truth collision samples left out)'
                                   if cal.excluded else ''),
         f'  compensation: gravity {gravity}, effort {cfg.effort_unit}; task directions '
         f'{list(cfg.task_directions) or "full task space"} ({cfg.task_frame} frame)',
-        f'  ||tau_n||: mean {cal.mean_norm:.3f} N·m, {cal.quantile * 100:g}th percentile '
-        f'{cal.quantile_norm:.3f} N·m, max {cal.max_norm:.3f} N·m at t = {cal.max_time:.2f} s; '
-        f'largest projector gain {cal.max_gain:.2f}',
-        f'  paper rule     {cal.factor:g} x max          = {cal.paper_threshold:.3f} N·m '
+        f'  {name} (over the conditioning guard): mean {cal.mean_norm:.3f}{unit}, '
+        f'{cal.quantile * 100:g}th percentile {cal.quantile_norm:.3f}{unit}, max '
+        f'{cal.max_norm:.3f}{unit} at t = {cal.max_time:.2f} s; largest projector gain '
+        f'{cal.max_gain:.2f}',
+        f'  paper rule     {cal.factor:g} x max          = {cal.paper_threshold:.3f}{unit} '
         f'({cal.above_paper} samples above on this bag)',
         f'  quantile rule  {cal.factor:g} x q{cal.quantile * 100:g}        = '
-        f'{cal.quantile_threshold:.3f} N·m ({cal.above_quantile} samples above, longest run '
+        f'{cal.quantile_threshold:.3f}{unit} ({cal.above_quantile} samples above, longest run '
         f'{cal.longest_run_quantile}; debounce_samples is {debounce})',
-        f'  chosen ({rule}): {cal.threshold(rule):.3f} N·m',
     ]
+    if cal.chi2_threshold is not None:
+        lines.append(f'  chi2 rule      alpha {cal.chi2_level:g}       = '
+                     f'{cal.chi2_threshold:.3f} ({cal.above_chi2} samples above on this bag)')
+    lines.append(f'  chosen ({rule}): {cal.threshold(rule):.3f}{unit}')
     return '\n'.join(lines)
 
 
@@ -207,7 +235,9 @@ def _scalar(value: Any) -> str:
         return json.dumps(value)  # a double-quoted YAML scalar
     if isinstance(value, bool):
         return 'true' if value else 'false'
-    return f'{float(value):.6g}'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_scalar(v) for v in value) + ']'  # a YAML flow sequence
+    return f'{float(value):.9g}'
 
 
 def write_parameters(path: str | Path, values: dict[str, Any]) -> None:
@@ -268,7 +298,11 @@ def write_parameters(path: str | Path, values: dict[str, Any]) -> None:
                           f'as it was') from err
     for key, value in values.items():
         got = check.get(key)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if isinstance(value, (list, tuple)):
+            same = isinstance(got, (list, tuple)) and len(got) == len(value) and all(
+                math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-300)
+                for a, b in zip(got, value, strict=True))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
             same = isinstance(got, (int, float)) and math.isclose(got, value, rel_tol=1e-5)
         else:
             same = key == 'gravity_parameters' or got == value
@@ -298,12 +332,14 @@ def write_threshold(path: str | Path, value: float) -> float:
 
 def run(*, bag: str, factor: float, quantile: float, params: str | None, config: str | None,
         write: str | None, rule: str, topic: str | None, use_ground_truth: bool,
-        as_json: bool, out: TextIO | None = None) -> int:
-    """Calibrate, print both rules and write the chosen one on request; return 0."""
+        as_json: bool, out: TextIO | None = None, statistic: str | None = None,
+        chi2_level: float = CHI2_LEVEL) -> int:
+    """Calibrate, print the rules and write the chosen one on request; return 0."""
     stream = sys.stdout if out is None else out
     cfg_source = config or (write if write is not None and Path(write).is_file() else None)
     cal, cfg = calibrate(bag, factor=factor, quantile=quantile, params=params,
-                         config=cfg_source, topic=topic, use_ground_truth=use_ground_truth)
+                         config=cfg_source, topic=topic, use_ground_truth=use_ground_truth,
+                         statistic=statistic, chi2_level=chi2_level)
     chosen = cal.threshold(rule)
     written = None
     also: dict[str, Any] = {}
@@ -313,7 +349,10 @@ def run(*, bag: str, factor: float, quantile: float, params: str | None, config:
         if params is not None:
             # The threshold only holds with the compensation it was calibrated with.
             also = identified_overrides(params, relative_to=Path(write).resolve().parent)
-            values.update(also)
+        if statistic is not None:  # ... and with the statistic and covariance it was for
+            also.update({'statistic': cfg.statistic, 'projection': cfg.projection,
+                         'noise_covariance': list(cfg.noise_covariance)})
+        values.update(also)
         write_parameters(write, values)
     if as_json:
         data: dict[str, Any] = {k: getattr(cal, k) for k in cal.__dataclass_fields__}
@@ -323,8 +362,11 @@ def run(*, bag: str, factor: float, quantile: float, params: str | None, config:
     else:
         stream.write(format_calibration(cal, cfg, bag, rule, cfg.debounce_samples) + '\n')
         if written is not None:
-            extra = ''.join(f', {k} {v}' for k, v in also.items())
-            stream.write(f'wrote threshold {written:g} N·m{extra} to {write}\n')
+            extra = ''.join(f', {k} {v}' for k, v in also.items() if k != 'noise_covariance')
+            if also.get('noise_covariance'):
+                extra += ', noise_covariance (the estimate above)'
+            unit = '' if cfg.statistic == 'whitened' else ' N·m'
+            stream.write(f'wrote threshold {written:g}{unit}{extra} to {write}\n')
     return 0
 
 
@@ -332,7 +374,8 @@ def command(args: argparse.Namespace) -> int:
     """Run ``calibrate`` from parsed arguments."""
     return run(bag=args.bag, factor=args.factor, quantile=args.quantile, params=args.params,
                config=args.config, write=args.write, rule=args.rule, topic=args.topic,
-               use_ground_truth=not args.keep_collisions, as_json=bool(args.json))
+               use_ground_truth=not args.keep_collisions, as_json=bool(args.json),
+               statistic=args.statistic, chi2_level=args.chi2_level)
 
 
 def register(subparsers: Any) -> None:
@@ -361,8 +404,15 @@ def register(subparsers: Any) -> None:
                              'config/xarm6_detector.yaml)')
     parser.add_argument('--write', metavar='PARAMS_YAML',
                         help='write the chosen threshold into this detector parameters file')
-    parser.add_argument('--rule', choices=('paper', 'quantile'), default='paper',
-                        help='which threshold --write uses (default: paper)')
+    parser.add_argument('--rule', choices=('paper', 'quantile', 'chi2'), default='paper',
+                        help='which threshold --write uses (default: paper; chi2 needs the '
+                             'whitened statistic)')
+    parser.add_argument('--statistic', choices=('norm', 'whitened'), default=None,
+                        help='calibrate this statistic (whitened: estimate noise_covariance on '
+                             'the bag; --write writes it too); default: the configuration\'s')
+    parser.add_argument('--chi2-level', type=float, default=CHI2_LEVEL,
+                        help=f'per-sample false-alarm probability of the chi2 rule (default '
+                             f'{CHI2_LEVEL:g})')
     parser.add_argument('--topic', help='JointState topic (default: the only one, or the '
                                         "xArm's joint_states)")
     parser.add_argument('--keep-collisions', action='store_true',
