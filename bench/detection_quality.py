@@ -10,7 +10,10 @@ Every method sees the SAME compensated torque :math:`\tau_{ext} = K_\tau i - g(q
 * ``residual``: direct residual, :math:`|\tau_{ext,i}| > \sigma_i` on any joint,
   :math:`\sigma_i = 1.2 \max |\tau_{ext,i}|`;
 * ``mo<K>``: generalized momentum observer of gain ``K`` [1/s] on the same torque,
-  :math:`|r_i| > \sigma_i`, :math:`\sigma_i = 1.2 \max |r_i|`.
+  :math:`|r_i| > \sigma_i`, :math:`\sigma_i = 1.2 \max |r_i|`;
+* ``ortho``: ours with the orthogonal projection (least squares, gain 1), norm statistic;
+* ``whitened``: ours with the whitened statistic (generalised least squares with the noise
+  covariance of ``tau_ext`` estimated on the 10 mm/s collision-free calibration run).
 
 Thresholds are calibrated on seed 0 and never evaluated on it (evaluation seeds 1, 2, 3),
 with two calibration runs per speed: ``free`` (the U cycle's motion with no contact,
@@ -41,6 +44,7 @@ from benchinfo import print_table, write_result
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import (
     DetectorConfig,
     build_pipeline,
@@ -54,6 +58,7 @@ from nullspace_collision.core.baselines import (
 )
 from nullspace_collision.core.detector import CollisionDetector, DetectionPipeline
 from nullspace_collision.core.model import RobotModel
+from nullspace_collision.core.nullspace import NullSpaceProjector
 from nullspace_collision.exceptions import ConfigError
 from nullspace_collision.sim import (
     Scenario,
@@ -301,6 +306,7 @@ class Signals:
     tau_ext: FloatArray
     observers: dict[str, FloatArray]
     ours_flags: BoolArray
+    statistics: dict[str, FloatArray] = field(default_factory=dict)
 
 
 @dataclass
@@ -310,15 +316,37 @@ class Methods:
     pipeline: DetectionPipeline
     gains: tuple[float, ...]
     observers: dict[str, MomentumObserver] = field(default_factory=dict)
+    projectors: dict[str, NullSpaceProjector] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.observers = {f'mo{g:g}': MomentumObserver(self.pipeline.model, g)
                           for g in self.gains}
+        directions = self.pipeline.projector.directions
+        self.projectors = {'ortho': NullSpaceProjector(6, self.pipeline.model.n, directions,
+                                                       projection='orthogonal')}
+
+    def set_noise_covariance(self, run: SimRun) -> None:
+        """Add ``whitened``, with the noise covariance of ``tau_ext`` on ``run``'s free samples."""
+        batch = self.pipeline.torques(run.q, run.dq, run.effort)
+        sigma = noise_covariance(batch.tau_ext[~run.collision])
+        self.projectors['whitened'] = NullSpaceProjector(
+            6, self.pipeline.model.n, self.pipeline.projector.directions,
+            projection='whitened', noise_covariance=sigma)
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Return the method keys: ``ours``, ``residual``, ``mo<K>``..."""
-        return ('ours', 'residual', *self.observers)
+        """Return the method keys: ``ours``, ``residual``, ``mo<K>``, ``ortho``..."""
+        return ('ours', 'residual', *self.observers, *self.projectors)
+
+    def _statistics(self, run: SimRun, tau_ext: FloatArray) -> dict[str, FloatArray]:
+        jac = self.pipeline.task_jacobian(run.q)
+        out = {}
+        for name, proj in self.projectors.items():
+            tau_n = proj.torque(jac, tau_ext)
+            if proj.whitening is not None:
+                tau_n = tau_n @ proj.whitening.T
+            out[name] = np.linalg.norm(tau_n, axis=-1)
+        return out
 
     def signals(self, run: SimRun, threshold: float) -> Signals:
         """Run the batch engine once (ours at ``threshold``) and the observers on its torque."""
@@ -329,7 +357,8 @@ class Methods:
         observers = {name: obs.run(run.t, run.q, run.dq, batch.tau_ext)
                      for name, obs in self.observers.items()}
         return Signals(norm=batch.norm, scale=scale, tau_ext=batch.tau_ext,
-                       observers=observers, ours_flags=batch.collision)
+                       observers=observers, ours_flags=batch.collision,
+                       statistics=self._statistics(run, batch.tau_ext))
 
     def calibrate(self, signals: Signals, mask: BoolArray) -> dict[str, Any]:
         """Return the thresholds of every method over the samples of ``mask``."""
@@ -337,6 +366,8 @@ class Methods:
         out['residual'] = calibrate_joint_thresholds(signals.tau_ext[mask], FACTOR)
         for name, r in signals.observers.items():
             out[name] = calibrate_joint_thresholds(r[mask], FACTOR)
+        for name, values in signals.statistics.items():
+            out[name] = FACTOR * float(values[mask].max())
         return out
 
     def flags(self, signals: Signals, thresholds: dict[str, Any],
@@ -351,6 +382,8 @@ class Methods:
                    signals.tau_ext)}
         for name, r in signals.observers.items():
             out[name] = ResidualThresholdDetector(thresholds[name]).decide(r)
+        for name, values in signals.statistics.items():
+            out[name] = np.asarray(CollisionDetector(thresholds[name]).run(values), dtype=bool)
         return out
 
 
@@ -528,6 +561,8 @@ class Bench:
         for name, scenario in (('free', free), ('u_cycle', u_cycle)):
             sim = Simulator(scenario, seed=self.plan.calibration_seed, rate_hz=rate_hz)
             run = sim.run()
+            if 'whitened' not in self.methods.projectors:  # the first (10 mm/s) free run
+                self.methods.set_noise_covariance(run)
             signals = self.methods.signals(run, 1.0)
             mask = ~run.collision
             self.thresholds[family][name] = self.methods.calibrate(signals, mask)
@@ -695,7 +730,10 @@ def blind_spot_case(bench: Bench, plan: Plan) -> dict[str, Any]:
 
 
 # -- reporting ---------------------------------------------------------------------------
-METHOD_TEXT = {'ours': 'null space (ours)', 'residual': 'direct residual'}
+METHOD_TEXT = {'ours': 'null space (ours)', 'residual': 'direct residual',
+               'ortho': 'ours, orthogonal', 'whitened': 'ours, whitened'}
+#: Methods with one threshold (the others have one per joint).
+SCALAR_METHODS = ('ours', 'ortho', 'whitened')
 
 
 def method_label(name: str) -> str:
@@ -729,7 +767,7 @@ def print_tables(payload: dict[str, Any], methods: Sequence[str]) -> None:
     for family, cals in payload['thresholds'].items():
         for cal, values in cals.items():
             rows.append([family, cal] + [
-                f'{values[m]:.3f}' if m == 'ours' else
+                f'{values[m]:.3f}' if m in SCALAR_METHODS else
                 '[' + ' '.join(f'{v:.2f}' for v in values[m]) + ']' for m in methods])
     print_table(['speed', 'calibration', *methods], rows)
 

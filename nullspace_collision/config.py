@@ -3,10 +3,11 @@
 
 Each parameter of the ``detector`` node is declared once, in :data:`PARAMETERS` (name, type,
 default, unit and range, whether it may change while running, description). Everything else
-is derived from that declaration: the fields of the frozen :class:`DetectorConfig`, the
-checks of :func:`check_value`, the ROS parameter descriptors
-(:mod:`nullspace_collision.nodes.parameters`) and the README's table
-(:func:`parameter_table`; ``python -m nullspace_collision.config`` prints it).
+is derived from that declaration (:mod:`nullspace_collision.parameter_specs`): the fields of
+the frozen :class:`DetectorConfig`, the checks of :func:`check_value`, the ROS parameter
+descriptors (:mod:`nullspace_collision.nodes.parameters`) and the docs' table
+(:func:`~nullspace_collision.parameter_specs.parameter_table`;
+``python -m nullspace_collision.config`` prints it).
 
 :meth:`DetectorConfig.from_mapping` validates a mapping of parameters in one place, whatever it
 came from (a ROS parameter set, a ``--params-file`` YAML with ``/**: ros__parameters:``, or a
@@ -24,26 +25,27 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .core.compensation import FrictionParameters, TorqueEstimator
-from .core.detector import (
-    DEBOUNCE_RANGE,
-    DEFAULT_GAIN_LIMIT,
-    GAIN_LIMIT_RANGE,
-    THRESHOLD_RANGE,
-    CollisionDetector,
-    DetectionPipeline,
-)
+from .core.detector import CollisionDetector, DetectionPipeline
 from .core.model import RobotModel
 from .core.nullspace import NullSpaceProjector, task_space_metric
 from .exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
 from .held_stderr import HeldStderr
 from .package_files import existing_file, package_root, resolve_file, shipped_urdf
-from .values import NumberRange, load_yaml
+from .parameter_specs import (
+    LIVE_PARAMETERS,
+    PARAMETERS,
+    ROS_STANDARD_PARAMETERS,
+    SPECS,
+    ParameterSpec,
+    parameter_table,
+)
+from .values import load_yaml
 
 __all__ = [
     'LIVE_PARAMETERS',
@@ -67,146 +69,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Kind = Literal['float', 'floats', 'int', 'bool', 'str', 'strs']
-
-#: ROS parameters every node has; accepted and ignored by the loader.
-ROS_STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
-
-_KIND_WORDS = {'float': 'a number', 'floats': 'a list of numbers', 'int': 'an integer',
-               'bool': 'true or false', 'str': 'a string', 'strs': 'a list of strings'}
-_KIND_TYPES: dict[str, Any] = {'float': float, 'floats': tuple[float, ...], 'int': int,
-                               'bool': bool, 'str': str, 'strs': tuple[str, ...]}
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One parameter of the detector, declared once: what the node declares and the loader checks.
-
-    Attributes:
-        name: the parameter name (fixed by DESIGN.md).
-        kind: ``float``, ``floats`` (a list), ``int``, ``bool``, ``str`` or ``strs``.
-        default: the default value, as ROS would hold it.
-        description: one line for ``ros2 param describe`` and the README (without the
-            unit: :meth:`ros_description` adds it).
-        live: whether it may change while the node runs (else read-only).
-        number: the range and unit of a number (of each item of a list), for numeric kinds.
-        choices: accepted strings, if limited.
-    """
-
-    name: str
-    kind: Kind
-    default: Any
-    description: str
-    live: bool = False
-    number: NumberRange = NumberRange()
-    choices: tuple[str, ...] = ()
-
-    @property
-    def unit(self) -> str:
-        """The unit of a number (``N·m``), or empty."""
-        return self.number.unit
-
-    def ros_description(self) -> str:
-        """Return the description with the unit, for the ROS parameter descriptor."""
-        return f'{self.description} [{self.unit}]' if self.unit else self.description
-
-    def expected(self) -> str:
-        """Return what a valid value looks like, for error messages."""
-        if self.choices:
-            return ' or '.join(repr(c) for c in self.choices)
-        if self.kind in ('float', 'int'):
-            return self.number.expected()
-        if self.kind == 'floats':
-            return 'a list of numbers' + self.number.expected()[len('a number'):]
-        return _KIND_WORDS[self.kind]
-
-    def python_type(self) -> Any:
-        """Return the type of the :class:`DetectorConfig` field (a Literal for choices)."""
-        if self.choices:
-            return Literal[self.choices]  # type: ignore[valid-type]
-        return _KIND_TYPES[self.kind]
-
-
-#: The paper's limited task space: the tool presses along base y.
-PAPER_DIRECTIONS = (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
-#: The paper's threshold on the xArm 6: 1.2 x 6 N·m, the largest collision-free norm [N·m].
-PAPER_THRESHOLD = 7.2
-DEFAULT_JOINT_NAMES = tuple(f'joint{i}' for i in range(1, 7))
-
-PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec('robot_description_file', 'str', '',
-                  'URDF of the arm (path, package:// URI, or empty for the shipped '
-                  'config/xarm6.urdf)'),
-    ParameterSpec('tip_frame', 'str', 'link_eef', 'frame carrying the TCP (xArm 6 flange: '
-                  'link_eef)'),
-    ParameterSpec('tcp_offset', 'floats', [0.0, 0.0, 0.0],
-                  'TCP position in tip_frame, 3 numbers', number=NumberRange(unit='m')),
-    ParameterSpec('joint_names', 'strs', list(DEFAULT_JOINT_NAMES),
-                  'names of the arm joints in joint_states (matched by name; extra joints '
-                  'are ignored); per-joint lists below follow this order'),
-    ParameterSpec('task_directions', 'floats', list(PAPER_DIRECTIONS),
-                  'task directions V, flattened m x 6, each [fx fy fz mx my mz]: tool forces '
-                  'along them are ignored (empty: the full task space)', live=True),
-    ParameterSpec('task_frame', 'str', 'base', 'axes of task_directions: base (base-aligned) '
-                  'or tool (TCP axes, rotating with the tool)', choices=('base', 'tool')),
-    ParameterSpec('projection', 'str', 'paper',
-                  "how the tool force along V is removed: paper (the paper's oblique projector "
-                  'E - J^T V G^-1 V^T (J^+)^T) or orthogonal (least squares: the same null '
-                  'space, gain 1 in every posture)', choices=('paper', 'orthogonal')),
-    ParameterSpec('statistic', 'str', 'norm',
-                  'what the threshold applies to: norm (of tau_n, N*m) or whitened (the '
-                  'Mahalanobis norm of the generalised least-squares residual with '
-                  'noise_covariance; needs projection orthogonal)', choices=('norm', 'whitened')),
-    ParameterSpec('noise_covariance', 'floats', [],
-                  'covariance of tau_ext without contact, flattened n x n in joint_names order '
-                  "(from calibrate); needed by statistic 'whitened'",
-                  number=NumberRange(unit='N²·m²')),
-    ParameterSpec('threshold', 'float', PAPER_THRESHOLD,
-                  'collision threshold sigma on the statistic (paper: 1.2 x the largest '
-                  'collision-free norm of tau_n [N*m]; whitened: dimensionless)', live=True,
-                  number=THRESHOLD_RANGE),
-    ParameterSpec('effort_unit', 'str', 'torque', 'what joint_states.effort holds: current '
-                  '[A] (times torque_constants) or torque [N*m]',
-                  choices=('current', 'torque')),
-    ParameterSpec('torque_constants', 'floats', [],
-                  'K_tau per joint (needed for currents and for friction)',
-                  number=NumberRange(low=0.0, low_open=True, unit='N·m/A')),
-    ParameterSpec('gravity_compensation', 'str', 'urdf', 'gravity model: urdf (the URDF '
-                  'inertials), identified (gravity_parameters) or none',
-                  choices=('urdf', 'identified', 'none')),
-    ParameterSpec('gravity_parameters', 'str', '',
-                  'identified parameters file (YAML) for gravity_compensation identified; it '
-                  'also supplies the torque constants and the friction'),
-    ParameterSpec('friction_compensation', 'bool', False,
-                  'subtract the sigmoid friction K_tau S (1/(1+exp(-alpha dq)) - 1/2)'),
-    ParameterSpec('friction_s', 'floats', [], 'friction plateau S per joint',
-                  number=NumberRange(low=0.0, unit='A')),
-    ParameterSpec('friction_alpha', 'floats', [], 'friction steepness alpha per joint',
-                  number=NumberRange(low=0.0, unit='s/rad')),
-    ParameterSpec('debounce_samples', 'int', 1,
-                  'flag a collision after this many consecutive samples above the threshold',
-                  live=True, number=DEBOUNCE_RANGE),
-    ParameterSpec('latch', 'bool', False,
-                  'hold a flagged collision until the ~/reset service is called', live=True),
-    ParameterSpec('stale_timeout', 'float', 0.2,
-                  'no new valid input for longer than this is stale (a repeated stamp is not '
-                  'new): ERROR diagnostic (and collision with fail_safe)', live=True,
-                  number=NumberRange(low=0.0, high=3600.0, low_open=True, unit='s')),
-    ParameterSpec('fail_safe', 'bool', True,
-                  'publish collision true while the input is stale or invalid', live=True),
-    ParameterSpec('gain_limit', 'float', DEFAULT_GAIN_LIMIT,
-                  'projector gain above which a sample is degraded (near a singularity) and '
-                  'the threshold is scaled by gain / gain_limit', live=True,
-                  number=GAIN_LIMIT_RANGE),
-    ParameterSpec('min_rate', 'float', 50.0,
-                  'input rate below which diagnostics warn (0: never)', live=True,
-                  number=NumberRange(low=0.0, high=1.0e5, unit='Hz')),
-)
-
-SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
-
-#: Parameters that may change while the node runs.
-LIVE_PARAMETERS = frozenset(spec.name for spec in PARAMETERS if spec.live)
 
 
 # -- value checks --------------------------------------------------------------------------
@@ -459,6 +321,10 @@ def _check_efforts(out: dict[str, Any], n: int) -> None:
     if constants and len(constants) != n:
         raise InvalidValue('torque_constants', list(constants),
                            f'{n} numbers [N·m/A], one per joint of joint_names')
+    if any(k == 0.0 for k in constants):
+        raise InvalidValue('torque_constants', list(constants),
+                           'non-zero numbers [N·m/A] (negative where current and torque have '
+                           'opposite signs)')
     if out['effort_unit'] == 'current' and not constants:
         raise InvalidValue('torque_constants', '[]',
                            f"{n} torque constants [N·m/A] when effort_unit is 'current'")
@@ -467,6 +333,9 @@ def _check_efforts(out: dict[str, Any], n: int) -> None:
             raise InvalidValue('torque_constants', '[]',
                                f'{n} torque constants [N·m/A] when friction_compensation is '
                                f'true (the friction model is K_tau S (...))')
+        if out['friction_viscous'] and len(out['friction_viscous']) != n:
+            raise InvalidValue('friction_viscous', list(out['friction_viscous']),
+                               f'{n} numbers [N·m·s/rad], one per joint of joint_names, or none')
         for name in ('friction_s', 'friction_alpha'):
             if len(out[name]) != n:
                 raise InvalidValue(name, list(out[name]),
@@ -613,7 +482,9 @@ def build_estimator(config: DetectorConfig, model: RobotModel) -> TorqueEstimato
     if config.friction_compensation:
         friction = FrictionParameters.create(
             model.n, to_model_order(config, model, config.friction_s),
-            to_model_order(config, model, config.friction_alpha))
+            to_model_order(config, model, config.friction_alpha),
+            to_model_order(config, model, config.friction_viscous)
+            if config.friction_viscous else None)
     return TorqueEstimator(model, effort_unit=config.effort_unit, torque_constants=constants,
                            gravity=config.gravity_compensation, friction=friction)
 
@@ -657,40 +528,6 @@ def build_pipeline(config: DetectorConfig, model: RobotModel | None = None) -> D
 def config_fields() -> tuple[str, ...]:
     """Return the names of :class:`DetectorConfig`'s parameter fields, in declaration order."""
     return tuple(f.name for f in fields(DetectorConfig) if f.name != 'source')
-
-
-# -- the README's table ------------------------------------------------------------------------
-def _markdown_default(spec: ParameterSpec) -> str:
-    value = spec.default
-    if isinstance(value, bool):
-        text = str(value).lower()
-    elif isinstance(value, float):
-        text = f'{value:g}'
-    elif isinstance(value, list):
-        text = '[' + ', '.join(f'{v:g}' if isinstance(v, float) else str(v)
-                               for v in value) + ']'
-    else:
-        text = str(value) if value != '' else "''"
-    return f'`{text}`'
-
-
-def parameter_table() -> str:
-    """Return the Markdown table of the detector's parameters, made from :data:`PARAMETERS`.
-
-    One row per parameter: name, default, unit, whether it may change live, the values
-    accepted and the description. The README holds this table between the comments
-    ``<!-- parameters:begin -->`` and ``<!-- parameters:end -->``; print it with
-    ``python -m nullspace_collision.config``.
-    """
-    rows = ['| parameter | default | unit | live | accepted | meaning |',
-            '| --- | --- | --- | --- | --- | --- |']
-    for spec in PARAMETERS:
-        accepted = spec.expected().replace(f' [{spec.unit}]', '') if spec.unit else \
-            spec.expected()
-        cells = [f'`{spec.name}`', _markdown_default(spec), spec.unit or '-',
-                 'yes' if spec.live else 'no', accepted, spec.description]
-        rows.append('| ' + ' | '.join(cell.replace('|', r'\|') for cell in cells) + ' |')
-    return '\n'.join(rows) + '\n'
 
 
 if __name__ == '__main__':

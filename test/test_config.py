@@ -143,7 +143,9 @@ def test_bad_values_name_the_parameter_and_value(name: str, value: object) -> No
 @pytest.mark.parametrize(('changes', 'name'), [
     ({'effort_unit': 'current'}, 'torque_constants'),
     ({'effort_unit': 'current', 'torque_constants': [10.0] * 5}, 'torque_constants'),
-    ({'torque_constants': [10.0, 10.0, 6.4, -6.4, 6.4, 4.0]}, 'torque_constants'),
+    ({'torque_constants': [10.0, 10.0, 6.4, 0.0, 6.4, 4.0]}, 'torque_constants'),
+    ({'friction_compensation': True, 'torque_constants': [1.0] * 6, 'friction_s': [0.1] * 6,
+      'friction_alpha': [50.0] * 6, 'friction_viscous': [0.5] * 5}, 'friction_viscous'),
     ({'friction_compensation': True}, 'torque_constants'),
     ({'friction_compensation': True, 'torque_constants': [1.0] * 6,
       'friction_s': [0.1] * 6}, 'friction_alpha'),
@@ -364,3 +366,19 @@ def test_orthogonal_projection_builds_a_gain_one_pipeline() -> None:
     """projection: orthogonal gives the orthogonal projector (gain 1) with the norm statistic."""
     pipe = build_pipeline(make(projection='orthogonal'))
     assert pipe.projector.projection == 'orthogonal' and pipe.projector.whitening is None
+
+
+def test_signed_torque_constants_and_viscous_friction() -> None:
+    """A negative K_tau reads its current with the opposite sign; friction still opposes motion."""
+    signs = np.array([1.0, -1.0, 1.0, -1.0, 1.0, 1.0])
+    constants = signs * np.array([10.0, 10.0, 6.4, 6.4, 6.4, 4.0])
+    cfg = make(effort_unit='current', torque_constants=constants.tolist(),
+               gravity_compensation='none', friction_compensation=True,
+               friction_s=[0.2] * 6, friction_alpha=[100.0] * 6, friction_viscous=[0.5] * 6)
+    est = build_pipeline(cfg).estimator
+    np.testing.assert_allclose(est.motor_torque(np.ones(6)), constants)
+    dq = np.full(6, 0.4)
+    friction = est.friction_torque(dq)
+    assert np.all(friction > 0.0)  # along the motion on every joint, whatever K's sign
+    expected = np.abs(constants) * 0.2 * (1 / (1 + np.exp(-100.0 * 0.4)) - 0.5) + 0.5 * 0.4
+    np.testing.assert_allclose(friction, expected, rtol=1e-12)

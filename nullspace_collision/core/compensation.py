@@ -68,14 +68,14 @@ BASIS_POSTURES = 64
 BASIS_SEED = 20260420
 
 
-def _vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> FloatArray:
+def _vector(name: str, value: ArrayLike, n: int, *, nonzero: bool = False) -> FloatArray:
     arr = np.array(value, dtype=float).reshape(-1)
     if arr.shape != (n,):
         raise DimensionMismatch(name, f'({n},)', arr.shape)
     if not np.all(np.isfinite(arr)):
         raise InvalidValue(name, arr.tolist(), 'finite numbers')
-    if positive and np.any(arr <= 0.0):
-        raise InvalidValue(name, arr.tolist(), 'positive numbers')
+    if nonzero and np.any(arr == 0.0):
+        raise InvalidValue(name, arr.tolist(), 'non-zero numbers')
     arr.setflags(write=False)
     return arr
 
@@ -86,7 +86,7 @@ def sigmoid_friction(
 ) -> FloatArray:
     r"""Return the paper's sigmoid friction torque [N·m], plus an optional viscous part.
 
-    .. math:: \tau_{f,i} = K_{\tau i} S_i (\sigma(\alpha_i \dot q_i) - 1/2) + b_i \dot q_i
+    .. math:: \tau_{f,i} = |K_{\tau i}| S_i (\sigma(\alpha_i \dot q_i) - 1/2) + b_i \dot q_i
 
     With unit torque constants the result is the friction *current* [A] (viscous in A·s/rad).
 
@@ -102,7 +102,9 @@ def sigmoid_friction(
     """
     v = np.asarray(dq, dtype=float)
     sig = 0.5 * np.tanh(0.5 * np.asarray(alpha) * v)  # = 1/(1+exp(-a v)) - 1/2, overflow-free
-    return np.asarray(torque_constants) * np.asarray(s) * sig + np.asarray(viscous) * v
+    # |K_tau|: a signed torque constant (current and torque of opposite signs on some arms'
+    # joints) changes how a current reads as a torque, not which way friction opposes motion.
+    return np.abs(np.asarray(torque_constants)) * np.asarray(s) * sig + np.asarray(viscous) * v
 
 
 @dataclass(frozen=True)
@@ -621,7 +623,8 @@ class TorqueEstimator:
                 raise InvalidValue('torque_constants', 'missing',
                                    f'{n} torque constants [N·m/A]')
             torque_constants = np.ones(n)
-        self.torque_constants = _vector('torque_constants', torque_constants, n, positive=True)
+        # Signed: on some arms current and joint torque have opposite signs on some joints.
+        self.torque_constants = _vector('torque_constants', torque_constants, n, nonzero=True)
         if gravity not in ('urdf', 'identified', 'none'):
             raise InvalidValue('gravity_compensation', gravity, "'urdf', 'identified' or 'none'")
         if gravity == 'identified' and gravity_model is None:

@@ -179,9 +179,9 @@ class InputBounds:
             k = np.array(torque_constants, dtype=float).reshape(-1)
             if k.shape != (n,):
                 raise DimensionMismatch('torque_constants', f'({n},)', k.shape)
-            if not np.all(np.isfinite(k) & (k > 0.0)):
-                raise InvalidValue('torque_constants', k.tolist(), 'positive numbers [N·m/A]')
-            effort = effort / k
+            if not np.all(np.isfinite(k) & (k != 0.0)):
+                raise InvalidValue('torque_constants', k.tolist(), 'non-zero numbers [N·m/A]')
+            effort = effort / np.abs(k)
         for arr in (low, high, effort):
             arr.setflags(write=False)
         return cls(low, high, _limit(velocity_limit, n, 'velocity_limit') * factor, effort,
