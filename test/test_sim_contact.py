@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nullspace_collision.sim import make_truth
-from nullspace_collision.sim.contact import Contact, Gauge, evaluate_contacts
+from nullspace_collision.sim.contact import Contact, Gauge, Pulse, evaluate_contacts, pulse_window
 from nullspace_collision.sim.motion import Trajectory
 
 
@@ -94,3 +94,39 @@ def test_no_contact_gives_nan_point_and_empty_link(model):
     assert not out.collision.any() and np.all(np.isnan(out.contact_point))
     assert list(out.contact_link) == [''] * 3 and not out.collision_wrench.any()
     assert not out.torque.any()
+
+
+def test_pulse_window_rises_holds_and_falls_smoothly():
+    """The envelope is 0 outside [0, T), 1 on the plateau, and continuous with ramps."""
+    s = np.linspace(-0.5, 1.5, 20001)
+    w = pulse_window(s, 1.0, 0.2)
+    assert np.all(w[(s < 0.0) | (s >= 1.0)] == 0.0)
+    np.testing.assert_allclose(w[(s >= 0.2) & (s <= 0.8)], 1.0)
+    assert np.max(np.abs(np.diff(w))) < 1e-3
+    assert pulse_window([0.1], 1.0, 0.2)[0] == pytest.approx(0.5)
+    np.testing.assert_array_equal(pulse_window(s, 1.0, 0.0), ((s >= 0) & (s < 1)).astype(float))
+
+
+def test_pulsed_contact_torque_is_each_pulse_at_its_own_point(model):
+    """Two pulses at different points: torque = w J_p^T f with each pulse's own point."""
+    rng = np.random.default_rng(3)
+    t = np.arange(300) / 100.0
+    q = np.array([0.0, -0.3, -0.9, 0.0, 1.0, 0.0]) + 0.1 * np.sin(t)[:, None]
+    traj = Trajectory(t=t, q=q, dq=np.zeros_like(q), ddq=np.zeros_like(q),
+                      command=np.ones(t.size, dtype=np.int64),
+                      segment=np.zeros(t.size, dtype=np.int64))
+    pulses = (Pulse(0.2, 0.8, 0.2, np.array([0.0, -0.1, 0.05]), rng.normal(size=3) * 20),
+              Pulse(1.5, 1.0, 0.3, np.array([0.03, -0.2, -0.05]), rng.normal(size=3) * 20))
+    contact = Contact('push', 'collision', 'link2', pulses[0].offset, pulses=pulses)
+    out = evaluate_contacts([contact], model, traj)
+    expected = np.zeros_like(q)
+    for p in pulses:
+        w = p.window(t)
+        for k in np.flatnonzero(w):
+            jac = model.point_jacobian(q[k], 'link2', p.offset)[:3]
+            expected[k] += w[k] * jac.T @ p.force
+            point = model.frame_pose(q[k], 'link2', p.offset)[:3, 3]
+            np.testing.assert_allclose(out.points[k, 0], point, atol=1e-12)
+    np.testing.assert_allclose(out.torque, expected, atol=1e-9)
+    assert np.array_equal(out.collision, np.any(expected != 0.0, axis=1))
+    assert 0.0 < np.abs(expected).max()

@@ -13,14 +13,20 @@ import pytest
 import yaml
 
 from nullspace_collision.exceptions import ConfigError, UnknownName
-from nullspace_collision.sim import load_scenario, parse_scenario, scenario_names, step_collision
-from nullspace_collision.sim.motion import CartesianLine, Dwell, JointSine
+from nullspace_collision.sim import (
+    Simulator,
+    load_scenario,
+    parse_scenario,
+    scenario_names,
+    step_collision,
+)
+from nullspace_collision.sim.motion import CartesianLine, Dwell, JointMove, JointSine
 from nullspace_collision.sim.scenario import _resolve, scenario_dir
 
 EXPECTED = {
     'collision_only', 'free_motion', 'ident_friction', 'ident_gravity', 'ident_torque_constants',
     'manipulation_only', 'paper_u_cycle', 'paper_u_cycle_fast100', 'paper_u_cycle_fast250',
-    'step_collision',
+    'random_workspace', 'random_workspace_free', 'step_collision',
 }
 
 
@@ -203,3 +209,120 @@ def test_any_corrupted_value_is_accepted_or_a_config_error(name, data):
         parse_scenario(doc, source='fuzz.yaml')
     except ConfigError as err:
         assert 'fuzz.yaml' in str(err)
+
+
+# -- random_workspace: seeded pushes and postures near singularities ------------------------
+@pytest.fixture(scope='module')
+def workspace() -> dict:
+    """Return the random_workspace mapping, shortened to 30 postures and 12 events."""
+    data = copy.deepcopy(dict(load_scenario('random_workspace').data))
+    data['motion']['random']['count'] = 30
+    data['pushes']['count'] = 10
+    data['pushes']['press']['count'] = 2
+    return data
+
+
+def pulses_of(sc) -> list[tuple]:
+    return [(c.name, p.start, p.duration, p.ramp, tuple(p.offset), tuple(p.force))
+            for c in sc.contacts for p in c.pulses]
+
+
+def test_pushes_are_seeded(workspace):
+    """The same description draws the same pushes; another seed draws other ones."""
+    a = parse_scenario(workspace)
+    b = parse_scenario(copy.deepcopy(workspace))
+    assert pulses_of(a) == pulses_of(b) and len(pulses_of(a)) == 12
+    other = copy.deepcopy(workspace)
+    other['pushes']['seed'] += 1
+    assert pulses_of(parse_scenario(other)) != pulses_of(a)
+    moved = copy.deepcopy(workspace)
+    moved['motion']['random']['seed'] += 1
+    ends = [[s.q_end.tolist() for s in sc.program if isinstance(s, JointMove)]
+            for sc in (a, parse_scenario(moved))]
+    assert ends[0] != ends[1]
+
+
+def test_pushes_are_collisions_on_the_listed_links_within_the_ranges(workspace):
+    """Every push is a collision on a listed link, force and duration in range, on its capsule."""
+    sc = parse_scenario(workspace)
+    spec = workspace['pushes']
+    links = spec['links']
+    pushes = [c for c in sc.contacts if c.kind == 'collision']
+    assert {c.frame for c in pushes} <= set(links) and sum(len(c.pulses) for c in pushes) == 10
+    for c in pushes:
+        assert c.name == f'push_{c.frame}'
+        capsule = links[c.frame]
+        a, b = np.array(capsule['from']), np.array(capsule['to'])
+        for p in c.pulses:
+            assert spec['force'][0] <= np.linalg.norm(p.force) <= spec['force'][1]
+            assert spec['duration'][0] <= p.duration <= spec['duration'][1]
+            assert 0.0 < p.ramp <= min(spec['ramp'][1], p.duration / 2)
+            s = np.clip((p.offset - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+            distance = np.linalg.norm(p.offset - (a + s * (b - a)))
+            assert distance == pytest.approx(capsule['radius'], abs=1e-9)
+    (press,) = [c for c in sc.contacts if c.kind == 'manipulation']
+    assert press.name == 'tool_press' and press.frame == 'link_eef' and len(press.pulses) == 2
+    for p in press.pulses:
+        unit = p.force / np.linalg.norm(p.force)
+        np.testing.assert_allclose(unit, spec['press']['direction'], atol=1e-12)
+    events = sorted((p.start, p.start + p.duration) for c in sc.contacts for p in c.pulses)
+    assert all(end + 1.0 <= start for (_, end), (start, _) in zip(events[:-1], events[1:],
+                                                                 strict=True))
+    assert events[-1][1] <= sc.cycle_duration
+
+
+def test_near_draws_visit_the_singular_joint_values(workspace):
+    """near: that fraction of the drawn postures has joint5 within 0.1 rad of 0."""
+    sc = parse_scenario(workspace)
+    ends = np.array([seg.q_end for seg in sc.program if isinstance(seg, JointMove)])
+    close = np.abs(ends[:, 4]) <= 0.1
+    assert 3 <= close.sum() <= 20
+    plain = copy.deepcopy(workspace)
+    del plain['motion']['random']['near']
+    ends = np.array([seg.q_end for seg in parse_scenario(plain).program
+                     if isinstance(seg, JointMove)])
+    assert np.sum(np.abs(ends[:, 4]) <= 0.1) < close.sum()
+
+
+@pytest.mark.parametrize(('path', 'value', 'match'), [
+    (('pushes', 'force'), [60.0, 10.0], r'pushes.force.*lowest <= highest'),
+    (('pushes', 'links'), {'link9': {'from': [0, 0, 0], 'to': [0, 0, 0.1], 'radius': 0.05}},
+     r'pushes.links.link9.*moved by a joint'),
+    (('pushes', 'count'), 1000, r'pushes.count.*at most'),
+    (('pushes', 'press', 'direction'), [0.0, 0.0, -2.0], r'pushes.press.direction'),
+    (('motion', 'random', 'near'), [{'joint': 'joint5', 'value': 5.0, 'spread': 0.1,
+                                     'fraction': 0.5}], r'motion.random.near\[0\].value'),
+])
+def test_bad_push_descriptions_are_refused_by_key(workspace, path, value, match):
+    """A malformed or impossible pushes description names the key and the value."""
+    data = copy.deepcopy(workspace)
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    with pytest.raises(ConfigError, match=match):
+        parse_scenario(data)
+
+
+def test_the_free_variant_has_no_contact_and_other_postures():
+    """random_workspace_free: the same motion settings, another seed, no pushes or presses."""
+    free, pushed = load_scenario('random_workspace_free'), load_scenario('random_workspace')
+    assert free.contacts == ()
+    assert free.data['motion']['joint_speed'] == pushed.data['motion']['joint_speed']
+    assert free.data['motion']['random']['seed'] != pushed.data['motion']['random']['seed']
+    assert 300.0 <= free.cycle_duration and 360.0 <= pushed.cycle_duration
+
+
+def test_pushes_beyond_the_torque_limits_are_refused(workspace):
+    """A 500 N tool press cannot be drawn within the joint torque limits: refused by key."""
+    data = copy.deepcopy(workspace)
+    data['pushes']['press']['force'] = [500.0, 500.0]
+    with pytest.raises(ConfigError, match=r'pushes.press.force.*joint torque limits'):
+        parse_scenario(data)
+
+
+def test_drawn_events_keep_the_torque_within_the_margin():
+    """Along random_workspace the true joint torque stays within 95 % of the URDF limits."""
+    sim = Simulator('random_workspace', noise=False)
+    tau = sim.true_torque_parts()['total']
+    assert np.all(np.abs(tau) <= 0.95 * sim.truth.model.effort_limit + 1e-9)

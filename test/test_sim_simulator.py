@@ -347,3 +347,27 @@ def test_fast_variant_only_changes_the_speed():
         np.testing.assert_array_equal(slow.waypoints[key], fast.waypoints[key])
     assert fast.data['motion']['speed'] == pytest.approx(10 * slow.data['motion']['speed'])
     assert fast.cycle_duration < slow.cycle_duration / 5
+
+
+def test_random_workspace_pushes_are_collisions_and_the_motion_nears_singularities():
+    """Ground truth flags each push as a collision on its link; sigma_min(J) gets small."""
+    sim, run = exact('random_workspace')
+    model = sim.truth.model
+    sigma = np.linalg.svd(model.jacobian(run.q_true[::5]), compute_uv=False)[:, -1]
+    assert sigma.min() < 1e-3 and np.mean(sigma < 0.01) > 0.02
+    assert np.abs(run.dq_true).max() == pytest.approx(1.0, abs=1e-9)
+    t = run.t
+    for contact in sim.scenario.contacts:
+        for p in contact.pulses:
+            inside = (t > p.start + 0.02) & (t < p.end - 0.02)
+            column = run.contact_names.index(contact.name)
+            force = np.linalg.norm(run.contact_forces[inside, column], axis=1)
+            assert force.max() == pytest.approx(np.linalg.norm(p.force), rel=0.02)
+            if contact.kind == 'collision':
+                assert run.collision[inside].all() and not run.manipulation[inside].any()
+                assert set(run.contact_link[inside]) == {contact.frame}
+            else:
+                assert run.manipulation[inside].all() and not run.collision[inside].any()
+    pushes = sum(len(c.pulses) for c in sim.scenario.contacts if c.kind == 'collision')
+    starts = np.flatnonzero(np.diff(run.collision.astype(int)) == 1)
+    assert pushes == 100 and len(starts) + int(run.collision[0]) == pushes

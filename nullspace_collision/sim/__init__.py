@@ -7,7 +7,7 @@ xarm_ros2 driver would (positions, velocities, motor currents with noise), with 
 truth beside it, as one :class:`SimRun` of arrays or as a stream of :class:`SimSample`.
 """
 
-from .contact import Contact, ContactForces, Gauge, evaluate_contacts
+from .contact import Contact, ContactForces, Gauge, Pulse, evaluate_contacts
 from .motion import (
     CartesianLine,
     Dwell,
@@ -37,6 +37,7 @@ __all__ = [
     'NoiseLevels',
     'NominalParameters',
     'Payload',
+    'Pulse',
     'Scenario',
     'SimRun',
     'SimSample',

@@ -15,6 +15,16 @@ distance from the gauge's axis line is at most ``radius`` compresses it by
 so pressing into it at speed ``v`` ramps the force up at ``k v`` and the peak is ``k`` times
 the deepest penetration along the path. Only the contact points a scenario lists touch a
 gauge; the arm's other surfaces pass through it.
+
+A contact may instead carry :class:`Pulse` s: forces that rise and fall smoothly, each at a
+point of its own on the contact's link (a hand pushing the arm here and there). A pulse of
+peak force :math:`f` from :math:`t_0` for :math:`T` seconds with ramps of :math:`r` seconds is
+
+.. math:: f(t) = w(t - t_0) f, \qquad
+          w(s) = \tfrac12\left(1 - \cos\frac{\pi \min(s, T - s, r)}{r}\right)
+          \text{ on } [0, T), \; 0 \text{ elsewhere},
+
+a raised-cosine rise, a plateau and a raised-cosine fall.
 """
 
 from __future__ import annotations
@@ -29,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..core.model import RobotModel
 from .motion import Trajectory
 
-__all__ = ['Contact', 'ContactForces', 'Gauge', 'evaluate_contacts']
+__all__ = ['Contact', 'ContactForces', 'Gauge', 'Pulse', 'evaluate_contacts', 'pulse_window']
 
 FloatArray = NDArray[np.float64]
 ContactKind = Literal['manipulation', 'collision']
@@ -65,6 +75,51 @@ class Gauge:
         return self.stiffness * self.penetration(points)[..., None] * self.axis
 
 
+def pulse_window(s: ArrayLike, duration: float, ramp: float) -> FloatArray:
+    """Return the pulse envelope ``w`` in [0, 1] at times ``s`` since its start [s].
+
+    Args:
+        s: time since the pulse began [s].
+        duration: how long it lasts [s] (``> 0``).
+        ramp: rise and fall time [s]; ``0`` gives a rectangle. Longer than half the
+            duration, the pulse is a raised cosine that peaks at mid-pulse.
+    """
+    time = np.asarray(s, dtype=float)
+    inside = (time >= 0.0) & (time < duration)
+    if ramp <= 0.0:
+        return inside.astype(float)
+    edge = np.minimum(np.minimum(time, duration - time), ramp)
+    return np.where(inside, 0.5 * (1.0 - np.cos(np.pi * np.clip(edge, 0.0, ramp) / ramp)), 0.0)
+
+
+@dataclass(frozen=True)
+class Pulse:
+    """A force that rises, holds and falls at one point of a contact's link.
+
+    Attributes:
+        start: when it begins, time within the cycle [s].
+        duration: how long it lasts [s].
+        ramp: rise and fall time [s] (see :func:`pulse_window`).
+        offset: the point in the link's axes [m], (3,).
+        force: the peak force the arm exerts there, base frame [N], (3,).
+    """
+
+    start: float
+    duration: float
+    ramp: float
+    offset: FloatArray
+    force: FloatArray
+
+    @property
+    def end(self) -> float:
+        """Return when the pulse is over [s]."""
+        return self.start + self.duration
+
+    def window(self, t: ArrayLike) -> FloatArray:
+        """Return the envelope in [0, 1] at cycle times ``t`` [s]."""
+        return pulse_window(np.asarray(t, dtype=float) - self.start, self.duration, self.ramp)
+
+
 @dataclass(frozen=True)
 class Contact:
     """A place on the arm where a force acts: on a gauge, or as a step/impulse.
@@ -78,6 +133,8 @@ class Contact:
         force: the prescribed force the arm exerts, base frame [N], (3,), or None.
         start: when the prescribed force begins, time within the cycle [s].
         duration: how long it lasts [s]; None: until the end of the cycle (a step).
+        pulses: the pulses of a pulsed contact, in time order, each at a point of its own
+            (then ``gauge`` and ``force`` are None and ``offset`` is the first pulse's).
     """
 
     name: str
@@ -88,6 +145,20 @@ class Contact:
     force: FloatArray | None = None
     start: float = 0.0
     duration: float | None = None
+    pulses: tuple[Pulse, ...] = ()
+
+    def offsets(self, t: ArrayLike) -> FloatArray:
+        """Return the contact point in the link's axes at cycle times ``t`` [m], (N, 3).
+
+        A pulsed contact's point is that of the pulse under way, or of the last one that
+        began (the first before any began); any other contact's point is fixed.
+        """
+        time = np.asarray(t, dtype=float)
+        if not self.pulses:
+            return np.broadcast_to(self.offset, (time.size, 3)).copy()
+        starts = np.array([p.start for p in self.pulses])
+        index = np.maximum(np.searchsorted(starts, time, side='right') - 1, 0)
+        return np.array([p.offset for p in self.pulses])[index]
 
     def forces(self, t: ArrayLike, points: ArrayLike) -> FloatArray:
         """Return the force the arm exerts at this contact [N], (N, 3).
@@ -99,6 +170,12 @@ class Contact:
         if self.gauge is not None:
             return self.gauge.force(points)
         time = np.asarray(t, dtype=float)
+        if self.pulses:
+            out = np.zeros((time.size, 3))
+            for pulse in self.pulses:
+                window = pulse.window(time)
+                out += window[:, None] * pulse.force
+            return out
         end = np.inf if self.duration is None else self.start + self.duration
         active = (time >= self.start) & (time < end)
         assert self.force is not None
@@ -154,10 +231,23 @@ def evaluate_contacts(contacts: Sequence[Contact], model: RobotModel, trajectory
     points = np.zeros((size, count, 3))
     torque = np.zeros((size, n))
     for c, contact in enumerate(contacts):
-        points[:, c] = model.frame_pose(trajectory.q, contact.frame, contact.offset)[:, :3, 3]
+        if contact.pulses:
+            pose = model.frame_pose(trajectory.q, contact.frame)
+            offsets = contact.offsets(time)
+            points[:, c] = pose[:, :3, 3] + np.einsum('kij,kj->ki', pose[:, :3, :3], offsets)
+        else:
+            points[:, c] = model.frame_pose(trajectory.q, contact.frame,
+                                            contact.offset)[:, :3, 3]
         forces[:, c] = contact.forces(time, points[:, c])
         touching = np.any(forces[:, c] != 0.0, axis=-1)
-        if np.any(touching):
+        if contact.pulses:
+            for pulse in contact.pulses:  # each pulse at a point of its own
+                window = pulse.window(time)
+                on = window > 0.0
+                if np.any(on):
+                    jac = model.point_jacobian(trajectory.q[on], contact.frame, pulse.offset)
+                    torque[on] += window[on, None] * (pulse.force @ jac[:, :3])
+        elif np.any(touching):
             jac = model.point_jacobian(trajectory.q[touching], contact.frame, contact.offset)
             torque[touching] += np.einsum('kij,ki->kj', jac[:, :3], forces[touching, c])
     kinds = np.array([contact.kind for contact in contacts])

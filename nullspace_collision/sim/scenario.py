@@ -27,9 +27,14 @@ values replace), ``description`` (required), ``rate_hz`` (100), ``cycles`` (1), 
 ``postures``
     Joint-space moves through ``postures`` (a list of ``[q1..q6]`` [rad] or mappings with
     ``q``, ``dwell`` [s], ``payload_mass`` [kg], ``payload_com`` [m] in ``link_eef``), plus
-    ``random`` postures (``count``, ``seed``, ``centre``, ``spread`` [rad]); the arm rests
-    ``dwell`` seconds at each (a payload hangs on the flange only while it rests), then
-    returns to the first.
+    ``random`` postures (``count``, ``seed``, ``centre``, ``spread`` [rad], and optionally
+    ``near``: a list of ``{joint, value, spread, fraction}``, each drawing that joint within
+    ``value +- spread`` in that fraction of the postures, e.g. to visit singularities); the
+    arm rests ``dwell`` seconds at each (a payload hangs on the flange only while it rests),
+    then returns to the first.
+
+``pushes`` (optional) draws seeded hand pushes on the links and tool presses at the TCP from
+a short description (:mod:`.pushes`); they are added to ``contacts``.
 """
 
 from __future__ import annotations
@@ -60,6 +65,7 @@ from .motion import (
     TrapezoidProfile,
     program_duration,
 )
+from .pushes import PUSH_KEYS, parse_pushes
 from .share import config_path
 from .truth import DEFAULT_TRUTH_VALUES, NoiseLevels, Truth, make_truth, noise_levels
 
@@ -74,7 +80,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _TOP = ('description', 'rate_hz', 'cycles', 'loop', 'truth', 'noise', 'motion', 'gauges',
-        'contacts')
+        'contacts', 'pushes')
 _MOTION = {
     'cartesian': ('type', 'orientation_rpy', 'speed', 'acceleration', 'waypoints', 'sequence',
                   'q_seed'),
@@ -397,6 +403,19 @@ def _plan_joint_sine(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     return tuple(program)
 
 
+def _near(g: Fields, model: RobotModel) -> list[tuple[int, float, float, float]]:
+    """Return the ``random.near`` entries as (joint index, value, spread, fraction)."""
+    out = []
+    for i, entry in enumerate(g.items('near', [])):
+        h = Fields(entry, g.source, g.key(f'near[{i}]'), ('joint', 'value', 'spread',
+                                                          'fraction'))
+        j = model.joint_names.index(h.string('joint', choices=model.joint_names))
+        value = h.number('value', low=model.lower[j], high=model.upper[j], unit='rad')
+        out.append((j, value, h.number('spread', low=0.0, high=math.pi, unit='rad'),
+                    h.number('fraction', low=0.0, high=1.0)))
+    return out
+
+
 def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     speed = f.number('joint_speed', low=0.0, high=3.14, unit='rad/s', low_open=True)
     accel = f.number('joint_acceleration', low=0.0, high=20.0, unit='rad/s^2', low_open=True)
@@ -420,7 +439,7 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
         previous = stops[i - 1][0] if i else q
         _check_height(f, f'postures[{i}]', model, _move_samples(previous, q))
     if f.has('random'):
-        g = f.sub('random', ('count', 'seed', 'centre', 'spread'))
+        g = f.sub('random', ('count', 'seed', 'centre', 'spread', 'near'))
         count = g.integer('count', low=1, high=10000)
         rng = np.random.default_rng(g.integer('seed', low=0))
         centre = _joint_vector(g, 'centre', g.raw('centre'), model)
@@ -428,10 +447,14 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
         spread = g.vector('spread', model.n, low=0.0, high=math.pi, unit='rad')
         lower = np.maximum(centre - spread, model.lower)
         upper = np.minimum(centre + spread, model.upper)
+        near = _near(g, model)
         previous = stops[-1][0] if stops else centre
         drawn = 0
         while drawn < count:  # keep the draws whose moves clear the base plane
             q = rng.uniform(lower, upper)
+            for j, value, width, fraction in near:
+                if rng.uniform() < fraction:
+                    q[j] = np.clip(value + rng.uniform(-width, width), lower[j], upper[j])
             first = stops[0][0] if stops else q
             path = _move_samples(previous, q)
             if drawn == count - 1:
@@ -605,6 +628,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
         m.fail(None, dict(m.data), 'a motion that takes some time (all its segments are empty)')
     gauges = _parse_gauges(f)
     contacts = _parse_contacts(f, model, gauges, program_duration(program))
+    if f.raw('pushes', None) is not None:  # null: none (a variant may drop its base's)
+        pushed = parse_pushes(f.sub('pushes', PUSH_KEYS), truth, program)
+        taken = {c.name for c in contacts} & {c.name for c in pushed}
+        if taken:
+            f.fail('contacts', sorted(taken), 'names that the pushes do not use (push_<link>, '
+                   'tool_press)')
+        contacts = (*contacts, *pushed)
     return Scenario(
         name=name, description=description.strip(), source=source, rate_hz=rate,
         cycles=cycles, loop=loop, program=program, gauges=tuple(gauges.values()),
