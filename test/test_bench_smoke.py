@@ -71,6 +71,31 @@ def test_detection_quality_quick(tmp_path: Path) -> None:
         assert row['detected'] <= row['events'] - row['masked']
 
 
+def test_workspace_roc_quick(tmp_path: Path) -> None:
+    """workspace_roc.py scores every method on the pushes and sweeps a monotone ROC."""
+    image = tmp_path / 'roc.png'
+    data = run_script('workspace_roc', tmp_path, '--plot', str(image))
+    assert image.stat().st_size > 0
+    assert {'ours', 'ours_unguarded', 'residual', 'mo20'} == set(data['methods'])
+    evaluation = data['evaluation']
+    assert evaluation['pushes'] > 0 and evaluation['presses'] > 0
+    assert data['calibration']['seed'] not in evaluation['seeds']
+    for m in data['methods'].values():
+        own = m['own_rule']
+        assert own['pushes'] == evaluation['pushes']
+        assert 0 <= own['detected'] <= own['pushes']
+        assert sum(b['pushes'] for b in own['by_force']) == own['pushes']
+        assert sum(v['pushes'] for v in own['by_link'].values()) == own['pushes']
+        curve = m['roc']
+        assert [p['scale'] for p in curve] == sorted(p['scale'] for p in curve)
+        rates = [p['detection_rate'] for p in curve]
+        assert all(a >= b for a, b in zip(rates[:-1], rates[1:], strict=True))
+        assert all(p['false_alarms_per_min'] >= 0.0 for p in curve)
+        for limit, best in m['at_false_alarm_rate'].items():
+            assert best['all']['false_alarms_per_min'] <= float(limit)
+            assert 0.0 <= best['all']['detection_rate'] <= 1.0
+
+
 @pytest.mark.timeout(240)
 def test_latency_quick(tmp_path: Path) -> None:
     """latency.py measures the detector and the relay at every rate over loopback DDS."""

@@ -1,0 +1,528 @@
+# SPDX-License-Identifier: BSD-3-Clause
+r"""Hand pushes during random workspace motion: detection rate against false alarms (ROC).
+
+The paper's setting keeps the arm in one well-conditioned posture. Here the simulated xArm 6
+runs ``random_workspace``: point-to-point joint moves at up to 1 rad/s through seeded random
+postures that pass near the wrist and elbow singularities, with 100 hand pushes of 10 to
+60 N on links 2 to 6 and ten tool presses along the task direction ``v`` (base z) per
+7-minute run. Every method thresholds a statistic of the SAME compensated torque
+:math:`\tau_{ext}` (``DetectionPipeline.process(...).tau_ext`` with the identified
+parameters of ``config/identified/xarm6_mock.yaml``, task direction base z):
+
+* ``ours``: the shipped null-space projection with the pipeline's conditioning guard,
+  :math:`\|\tau_n\| / \max(1, g / g_{limit})` (so ``ours > sigma`` is the pipeline's
+  decision :math:`\|\tau_n\| > \sigma \max(1, g / g_{limit})`);
+* ``ours_unguarded``: :math:`\|\tau_n\|` alone, the paper's decision;
+* ``residual``: the per-joint direct residual, :math:`\max_i |\tau_{ext,i}| / \sigma_i`;
+* ``mo20``: the momentum observer of gain 20/s on the same torque, per joint.
+
+Each method's own rule is the paper's: thresholds of 1.2 times the largest value per channel
+over ``random_workspace_free`` (the same motion distribution, another seed, no contact),
+never evaluated. The ROC sweeps a multiplier of those thresholds (log-spaced). A push is
+detected when the method flags between its start and its end + 0.2 s; a false alarm is a
+flag event (runs closer than 0.5 s merged) outside every push and press and their 0.2 s
+grace; a press is falsely flagged when a flag falls within it or its grace.
+
+Methods live in :data:`METHODS`: a name -> ``function(calibration, evaluation)`` returning
+the evaluation run's statistic normalised by the calibrated thresholds (flag where > 1 at the
+own rule). :func:`method` builds one from a *channel* function of :class:`Signals` (``q``,
+``dq``, ``tau_ext``, ``jacobian``, the pipeline and its batch result) and a calibration rule.
+
+Writes ``bench/results/workspace_roc.json`` and ``docs/img/workspace_roc.png``.
+Run: ``.venv/bin/python bench/workspace_roc.py`` (``--quick`` for a smoke run).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+from benchinfo import print_table
+from detection_quality import identified_config, load_average, save
+import numpy as np
+from numpy.typing import NDArray
+
+from nullspace_collision.config import build_pipeline
+from nullspace_collision.core.baselines import MomentumObserver
+from nullspace_collision.core.detector import BatchResult, DetectionPipeline
+from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, parse_scenario
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+NAME = 'workspace_roc'
+REPO = Path(__file__).resolve().parents[1]
+PLOT = REPO / 'docs' / 'img' / 'workspace_roc.png'
+
+#: The task direction: the tool's force along base z.
+DIRECTION = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+#: The paper's safety factor on the calibration maximum.
+FACTOR = 1.2
+#: A flag this long after a push or press ends still belongs to it [s].
+GRACE = 0.2
+#: Flag runs closer than this are one false-alarm event [s].
+MERGE = 0.5
+#: Threshold multipliers of the ROC (relative to each method's own rule): wide, because a
+#: rule calibrated where the projector's gain is 1e5 sits orders of magnitude too high.
+SCALES = np.logspace(-6.0, 2.0, 100)
+#: False-alarm rates at which detection rates are compared [1/min].
+EQUAL_FA = (0.4, 1.0)
+#: Force bins of the report [N].
+FORCE_BINS = (10.0, 20.0, 30.0, 45.0, 60.0)
+#: Pushes at least this strong form the headline rate [N].
+STRONG = 20.0
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What to run: evaluation seeds, the calibration seed and the run lengths."""
+
+    seeds: tuple[int, ...] = (21, 41, 61)
+    calibration_seed: int = 31
+    postures: int | None = None  # None: the files' counts
+    free_postures: int | None = None
+    pushes: int | None = None
+    presses: int | None = None
+
+
+QUICK = Plan(seeds=(21,), postures=20, free_postures=20, pushes=12, presses=2)
+
+
+# -- runs ------------------------------------------------------------------------------------
+def workspace(name: str, seed: int, postures: int | None = None, pushes: int | None = None,
+              presses: int | None = None) -> Scenario:
+    """Return ``name`` with its random postures drawn from ``seed`` (pushes from ``seed + 1``).
+
+    ``random_workspace`` with seed 21 (and ``random_workspace_free`` with 31) is the file as
+    shipped; counts of None keep the file's.
+    """
+    data = copy.deepcopy(dict(load_scenario(name).data))
+    data['motion']['random']['seed'] = int(seed)
+    if postures is not None:
+        data['motion']['random']['count'] = int(postures)
+    if data.get('pushes') is not None:
+        data['pushes']['seed'] = int(seed) + 1
+        if pushes is not None:
+            data['pushes']['count'] = int(pushes)
+        if presses is not None:
+            data['pushes']['press']['count'] = int(presses)
+    return parse_scenario(data, source=f'{name} (seed {seed})', name=name)
+
+
+@dataclass(frozen=True)
+class Signals:
+    """One run as every method sees it (N samples, n joints).
+
+    Attributes:
+        t: sample times [s], (N,).
+        q, dq: reported joint positions [rad] and velocities [rad/s], (N, n).
+        tau_ext: the pipeline's compensated torque [N·m], (N, n).
+        jacobian: the TCP Jacobian in the task directions' axes, (N, 6, n).
+        pipeline: the detection pipeline (model, estimator, projector, gain limit).
+        batch: its :meth:`DetectionPipeline.process` result on the run.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    dq: FloatArray
+    tau_ext: FloatArray
+    jacobian: FloatArray
+    pipeline: DetectionPipeline
+    batch: BatchResult
+
+
+def signals(pipeline: DetectionPipeline, run: SimRun) -> Signals:
+    """Run the batch engine once on ``run`` and keep what the methods need."""
+    pipeline.reset()
+    batch = pipeline.process(run.q, run.dq, run.effort)
+    return Signals(t=np.asarray(run.t), q=np.asarray(run.q), dq=np.asarray(run.dq),
+                   tau_ext=batch.tau_ext, jacobian=pipeline.task_jacobian(run.q),
+                   pipeline=pipeline, batch=batch)
+
+
+# -- methods ---------------------------------------------------------------------------------
+Channels = Callable[[Signals], FloatArray]
+Rule = Callable[[FloatArray], FloatArray]
+MethodFn = Callable[[Signals, Signals], FloatArray]
+
+
+def paper_rule(channels: FloatArray) -> FloatArray:
+    """Return per-channel thresholds ``1.2 max |x|`` over a collision-free run, (k,)."""
+    return FACTOR * np.max(np.abs(channels), axis=0)
+
+
+def method(channels: Channels, rule: Rule = paper_rule) -> MethodFn:
+    """Return a method: ``(calibration, evaluation) -> max_k |x_k| / sigma_k`` per sample.
+
+    Args:
+        channels: maps a run's :class:`Signals` to what is thresholded, (N,) or (N, k).
+        rule: maps the calibration run's channels to one threshold per channel, (k,).
+    """
+    def normalised(calibration: Signals, evaluation: Signals) -> FloatArray:
+        cal = np.atleast_2d(channels(calibration).T).T
+        thresholds = rule(cal)
+        ev = np.atleast_2d(channels(evaluation).T).T
+        return np.asarray(np.max(np.abs(ev) / thresholds, axis=1))
+
+    return normalised
+
+
+def guarded_norm(s: Signals) -> FloatArray:
+    """Return ``||tau_n|| / max(1, gain / gain_limit)``: the pipeline's decision statistic."""
+    return s.batch.norm / np.maximum(1.0, s.batch.gain / s.pipeline.gain_limit)
+
+
+def observer(gain: float) -> Channels:
+    """Return the channels of a momentum observer of ``gain`` [1/s] on ``tau_ext``."""
+    def residual(s: Signals) -> FloatArray:
+        return MomentumObserver(s.pipeline.model, gain).run(s.t, s.q, s.dq, s.tau_ext)
+
+    return residual
+
+
+#: The methods compared: name -> function(calibration, evaluation) -> normalised statistic.
+METHODS: dict[str, MethodFn] = {
+    'ours': method(guarded_norm),
+    'ours_unguarded': method(lambda s: s.batch.norm),
+    'residual': method(lambda s: s.tau_ext),
+    'mo20': method(observer(20.0)),
+}
+LABELS = {'ours': 'null space, guarded (ours, shipped)',
+          'ours_unguarded': 'null space, no guard (paper)',
+          'residual': 'per-joint residual', 'mo20': 'momentum observer K=20'}
+
+
+# -- events and scoring ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Events:
+    """The pushes and presses of one run as sample ranges ``[start, end)``.
+
+    Attributes:
+        pushes: (P, 2) sample ranges of the pushes.
+        force: their peak force [N], (P,).
+        link: their link, (P,).
+        presses: (M, 2) sample ranges of the tool presses.
+        quiet: samples outside every event and its grace (where flags are false alarms).
+        rate_hz: sample rate [Hz].
+    """
+
+    pushes: NDArray[np.int64]
+    force: FloatArray
+    link: tuple[str, ...]
+    presses: NDArray[np.int64]
+    quiet: BoolArray
+    rate_hz: float
+
+    @property
+    def quiet_minutes(self) -> float:
+        """Return the time over which false alarms are counted [min]."""
+        return float(self.quiet.sum()) / self.rate_hz / 60.0
+
+
+def events(scenario: Scenario, run: SimRun) -> Events:
+    """Return the events of ``run`` (one cycle of ``scenario``) from its pulses."""
+    t = np.asarray(run.t)
+    grace = int(round(GRACE * run.rate_hz))
+    quiet = np.ones(len(run), dtype=bool)
+    pushes, force, link, presses = [], [], [], []
+    for contact in scenario.contacts:
+        for pulse in contact.pulses:
+            span = (int(np.searchsorted(t, pulse.start)), int(np.searchsorted(t, pulse.end)))
+            quiet[span[0]:span[1] + grace] = False
+            if contact.kind == 'collision':
+                pushes.append(span)
+                force.append(float(np.linalg.norm(pulse.force)))
+                link.append(contact.frame)
+            else:
+                presses.append(span)
+    order = np.argsort([p[0] for p in pushes])
+    return Events(pushes=np.array(pushes, dtype=np.int64).reshape(-1, 2)[order],
+                  force=np.array(force)[order], link=tuple(link[i] for i in order),
+                  presses=np.array(presses, dtype=np.int64).reshape(-1, 2), quiet=quiet,
+                  rate_hz=run.rate_hz)
+
+
+def window_peaks(stat: FloatArray, spans: NDArray[np.int64], grace: int) -> FloatArray:
+    """Return the largest statistic within each ``[start, end + grace)``."""
+    return np.array([stat[a:b + grace].max() for a, b in spans]) if len(spans) else \
+        np.zeros(0)
+
+
+def false_alarm_events(flags: BoolArray, quiet: BoolArray, merge: int) -> int:
+    """Return the number of flag runs within ``quiet``, runs closer than ``merge`` merged."""
+    idx = np.flatnonzero(flags & quiet)
+    if idx.size == 0:
+        return 0
+    return int(1 + np.sum(np.diff(idx) > merge))
+
+
+def delays(stat: FloatArray, spans: NDArray[np.int64], grace: int, rate: float,
+           scale: float) -> FloatArray:
+    """Return each push's detection delay at ``scale`` [s] (NaN: missed)."""
+    out = np.full(len(spans), np.nan)
+    for i, (a, b) in enumerate(spans):
+        hits = np.flatnonzero(stat[a:b + grace] > scale)
+        if hits.size:
+            out[i] = hits[0] / rate
+    return out
+
+
+@dataclass
+class Scored:
+    """One method's statistic over the evaluation runs, reduced to what the scores need."""
+
+    peaks: list[FloatArray]
+    press_peaks: list[FloatArray]
+    stats: list[FloatArray]
+
+
+def roc(scored: Scored, runs: Sequence[Events], scales: Sequence[float],
+        strong: float = STRONG) -> list[dict[str, float]]:
+    """Return detection rates and false alarms per minute at each threshold multiplier."""
+    peaks = np.concatenate(scored.peaks)
+    press = np.concatenate(scored.press_peaks)
+    force = np.concatenate([ev.force for ev in runs])
+    minutes = sum(ev.quiet_minutes for ev in runs)
+    out = []
+    for scale in scales:
+        alarms = sum(false_alarm_events(stat > scale, ev.quiet, int(MERGE * ev.rate_hz))
+                     for stat, ev in zip(scored.stats, runs, strict=True))
+        out.append({
+            'scale': float(scale),
+            'detection_rate': float(np.mean(peaks > scale)),
+            'detection_rate_strong': float(np.mean(peaks[force >= strong] > scale)),
+            'false_alarms_per_min': alarms / minutes,
+            'presses_flagged': float(np.mean(press > scale)) if press.size else None,
+        })
+    return out
+
+
+def at_false_alarm_rate(scored: Scored, runs: Sequence[Events], limit: float,
+                        strong: float = 0.0) -> dict[str, float]:
+    """Return the best detection rate of pushes >= ``strong`` [N] with at most ``limit`` FA/min.
+
+    Exact, not read off the sampled curve: the rate changes only where the multiplier
+    crosses a push's peak statistic, so each such multiplier (just below the peak) is tried.
+    """
+    peaks = np.concatenate(scored.peaks)
+    force = np.concatenate([ev.force for ev in runs])
+    chosen = peaks[force >= strong]
+    minutes = sum(ev.quiet_minutes for ev in runs)
+    best = {'detection_rate': 0.0, 'scale': float('inf'), 'false_alarms_per_min': 0.0}
+    for peak in np.unique(chosen)[::-1]:
+        scale = float(np.nextafter(peak, 0.0))
+        alarms = sum(false_alarm_events(stat > scale, ev.quiet, int(MERGE * ev.rate_hz))
+                     for stat, ev in zip(scored.stats, runs, strict=True)) / minutes
+        rate = float(np.mean(chosen > scale))
+        if alarms <= limit and rate > best['detection_rate']:
+            best = {'detection_rate': rate, 'scale': scale, 'false_alarms_per_min': alarms}
+    return best
+
+
+def operating_point(scored: Scored, runs: Sequence[Events]) -> dict[str, Any]:
+    """Return the scores at the method's own rule (multiplier 1)."""
+    point = roc(scored, runs, [1.0])[0]
+    delay = np.concatenate([
+        delays(stat, ev.pushes, int(GRACE * ev.rate_hz), ev.rate_hz, 1.0)
+        for stat, ev in zip(scored.stats, runs, strict=True)])
+    force = np.concatenate([ev.force for ev in runs])
+    peaks = np.concatenate(scored.peaks)
+    bins = []
+    for low, high in zip(FORCE_BINS[:-1], FORCE_BINS[1:], strict=True):
+        inside = (force >= low) & ((force < high) | (high == FORCE_BINS[-1]))
+        hit = delay[inside & ~np.isnan(delay)]
+        bins.append({'force_n': [low, high], 'pushes': int(inside.sum()),
+                     'detected': int(np.sum(peaks[inside] > 1.0)),
+                     'delay_ms_median': _ms(hit, 50), 'delay_ms_p90': _ms(hit, 90)})
+    hit = delay[~np.isnan(delay)]
+    links = sorted({link for ev in runs for link in ev.link})
+    all_links = [link for ev in runs for link in ev.link]
+    per_link = {link: {'pushes': all_links.count(link),
+                       'detected': int(sum(1 for k, name in enumerate(all_links)
+                                           if name == link and peaks[k] > 1.0))}
+                for link in links}
+    return {**point, 'pushes': int(peaks.size), 'detected': int(np.sum(peaks > 1.0)),
+            'strong_pushes': int(np.sum(force >= STRONG)),
+            'delay_ms_median': _ms(hit, 50), 'delay_ms_p90': _ms(hit, 90),
+            'presses': int(np.concatenate(scored.press_peaks).size),
+            'by_force': bins, 'by_link': per_link}
+
+
+def _ms(values: FloatArray, percentile: float) -> float | None:
+    return None if values.size == 0 else round(1000.0 * float(np.percentile(values,
+                                                                            percentile)), 1)
+
+
+# -- the run ---------------------------------------------------------------------------------
+def run_bench(plan: Plan, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Calibrate on the free run, score every method on the evaluation runs; return figures."""
+    config = identified_config().with_changes({'task_directions': list(DIRECTION)})
+    pipeline = build_pipeline(config)
+    free_sc = workspace('random_workspace_free', plan.calibration_seed, plan.free_postures)
+    free_run = Simulator(free_sc, seed=plan.calibration_seed).run()
+    calibration = signals(pipeline, free_run)
+    log(f'calibration: random_workspace_free seed {plan.calibration_seed}, '
+        f'{free_run.duration:.0f} s, max gain {calibration.batch.gain.max():.3g}')
+    scored = {name: Scored([], [], []) for name in METHODS}
+    runs: list[Events] = []
+    gains: list[float] = []
+    for seed in plan.seeds:
+        sc = workspace('random_workspace', seed, plan.postures, plan.pushes, plan.presses)
+        sim_run = Simulator(sc, seed=seed).run()
+        ev = events(sc, sim_run)
+        runs.append(ev)
+        evaluation = signals(pipeline, sim_run)
+        gains.append(float(evaluation.batch.gain.max()))
+        grace = int(round(GRACE * ev.rate_hz))
+        for name, fn in METHODS.items():
+            stat = fn(calibration, evaluation)
+            scored[name].stats.append(stat)
+            scored[name].peaks.append(window_peaks(stat, ev.pushes, grace))
+            scored[name].press_peaks.append(window_peaks(stat, ev.presses, grace))
+        log(f'evaluation seed {seed}: {sim_run.duration:.0f} s, {len(ev.pushes)} pushes, '
+            f'{len(ev.presses)} presses, max gain {gains[-1]:.3g}')
+    methods: dict[str, Any] = {}
+    for name in METHODS:
+        curve = roc(scored[name], runs, SCALES)
+        own = operating_point(scored[name], runs)
+        equal = {f'{limit:g}': {
+            'all': at_false_alarm_rate(scored[name], runs, limit),
+            'strong': at_false_alarm_rate(scored[name], runs, limit, STRONG)}
+            for limit in EQUAL_FA}
+        methods[name] = {'label': LABELS.get(name, name), 'own_rule': own,
+                         'at_false_alarm_rate': equal, 'roc': curve}
+    return {
+        'calibration': {'scenario': 'random_workspace_free', 'seed': plan.calibration_seed,
+                        'duration_s': round(free_run.duration, 2),
+                        'max_gain': float(calibration.batch.gain.max())},
+        'evaluation': {'scenario': 'random_workspace', 'seeds': list(plan.seeds),
+                       'duration_s': round(sum(len(ev.quiet) / ev.rate_hz for ev in runs), 2),
+                       'quiet_minutes': round(sum(ev.quiet_minutes for ev in runs), 3),
+                       'pushes': int(sum(len(ev.pushes) for ev in runs)),
+                       'presses': int(sum(len(ev.presses) for ev in runs)),
+                       'max_gain': max(gains)},
+        'gain_limit': pipeline.gain_limit,
+        'methods': methods,
+    }
+
+
+# -- reporting -------------------------------------------------------------------------------
+def _pct(value: float | None) -> str:
+    return '-' if value is None else f'{100.0 * value:.0f}%'
+
+
+def print_report(payload: dict[str, Any]) -> None:
+    """Print the table of the methods' own rules and of equal false-alarm rates."""
+    ev = payload['evaluation']
+    print(f"\n{ev['pushes']} pushes ({ev['presses']} presses) over {ev['duration_s']:.0f} s, "
+          f"seeds {ev['seeds']}; calibration {payload['calibration']['duration_s']:.0f} s")
+    rows = []
+    for name, m in payload['methods'].items():
+        own = m['own_rule']
+        eq = m['at_false_alarm_rate']
+        rows.append([name, f"{own['detected']}/{own['pushes']} ({_pct(own['detection_rate'])})",
+                     _pct(own['detection_rate_strong']), f"{own['false_alarms_per_min']:.2f}",
+                     _pct(own['presses_flagged']),
+                     f"{own['delay_ms_median']}/{own['delay_ms_p90']}",
+                     *[f"{_pct(eq[k]['all']['detection_rate'])} "
+                       f"({_pct(eq[k]['strong']['detection_rate'])})" for k in eq]])
+    heads = [f'rate @ {k} FA/min (>=20N)' for k in payload['methods']['ours']
+             ['at_false_alarm_rate']]
+    print_table(['method', 'own rule: detected', '>=20 N', 'FA/min', 'presses flagged',
+                 'delay ms p50/p90', *heads], rows)
+    print('\nDetected at the own rule (median delay), by peak force [N]')
+    bins = payload['methods']['ours']['own_rule']['by_force']
+    rows = [[name] + [f"{b['detected']}/{b['pushes']} ({b['delay_ms_median']} ms)"
+                      for b in m['own_rule']['by_force']]
+            for name, m in payload['methods'].items()]
+    print_table(['method', *[f"{b['force_n'][0]:g}-{b['force_n'][1]:g}" for b in bins]], rows)
+
+
+def plot(payload: dict[str, Any], path: Path) -> Path:
+    """Plot each method's ROC (all pushes and pushes >= 20 N) with its own rule marked."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.8), sharey=True)
+    colours = dict(zip(payload['methods'], ['C3', 'C1', 'C0', 'C2', 'C4', 'C5', 'C6'],
+                       strict=False))
+    floor = 0.02  # FA/min plotted for zero false alarms on the log axis
+    for ax, key, title in ((axes[0], 'detection_rate', 'all pushes (10-60 N)'),
+                           (axes[1], 'detection_rate_strong', f'pushes >= {STRONG:g} N')):
+        for name, m in payload['methods'].items():
+            fa = [max(p['false_alarms_per_min'], floor) for p in m['roc']]
+            rate = [100.0 * p[key] for p in m['roc']]
+            ax.plot(fa, rate, '-', color=colours[name], lw=1.4, label=m['label'])
+            own = m['own_rule']
+            ax.plot(max(own['false_alarms_per_min'], floor), 100.0 * own[key], 'o',
+                    color=colours[name], markersize=8, mec='k')
+        for limit in EQUAL_FA:
+            ax.axvline(limit, color='0.6', lw=0.8, ls='--')
+        ax.set_xscale('log')
+        ax.set_xlim(floor * 0.8, None)
+        ax.set_ylim(-2, 102)
+        ax.set_xlabel(f'false alarms per minute (left edge: none; dashed: '
+                      f'{", ".join(f"{v:g}" for v in EQUAL_FA)})')
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3, which='both')
+    axes[0].set_ylabel('pushes detected [%]')
+    axes[0].legend(fontsize=8, loc='lower right')
+    ev = payload['evaluation']
+    fig.suptitle(f"random_workspace: {ev['pushes']} hand pushes, {ev['duration_s'] / 60:.0f} "
+                 f"min, threshold multiplier swept (dots: 1.2 x calibration max)", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; return 0."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='a smoke run: one short seed')
+    parser.add_argument('--out', help='result file (default bench/results/workspace_roc.json)')
+    parser.add_argument('--plot', help=f'plot file (default {PLOT.relative_to(REPO)})')
+    args = parser.parse_args(argv)
+    plan = QUICK if args.quick else Plan()
+    start = time.monotonic()
+    before = load_average()
+    figures = run_bench(plan)
+    payload: dict[str, Any] = {
+        'description': (
+            'Hand pushes (collisions) on links 2-6 during random point-to-point motion near '
+            'singularities (random_workspace, simulated xArm 6), task direction base z. Every '
+            'method thresholds the same compensated torque (identified parameters); each '
+            "method's own rule is 1.2 x its calibration maximum per channel on "
+            'random_workspace_free (another seed, no contact); the ROC sweeps a multiplier of '
+            'it. A push is detected if flagged from its start to its end + grace; false alarms '
+            'are flag events (runs closer than merge_s joined) outside pushes, presses and '
+            'their grace, per minute of that time.'),
+        'quick': args.quick,
+        'plan': {k: list(v) if isinstance(v, tuple) else v for k, v in plan.__dict__.items()},
+        'task_direction': list(DIRECTION),
+        'factor': FACTOR, 'grace_s': GRACE, 'merge_s': MERGE, 'strong_n': STRONG,
+        'scales': [float(s) for s in SCALES],
+        **figures,
+    }
+    payload['load_average'] = {'before': before, 'after': load_average()}
+    payload['runtime_s'] = round(time.monotonic() - start, 1)
+    print_report(payload)
+    path = save(payload, args.out, NAME)
+    print(f'\nwrote {path}')
+    if args.out is None or args.plot:
+        print(f'wrote {plot(payload, Path(args.plot) if args.plot else PLOT)}')
+    print(f"runtime {payload['runtime_s']:.0f} s")
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
