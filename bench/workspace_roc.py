@@ -23,10 +23,15 @@ detected when the method flags between its start and its end + 0.2 s; a false al
 flag event (runs closer than 0.5 s merged) outside every push and press and their 0.2 s
 grace; a press is falsely flagged when a flag falls within it or its grace.
 
-Methods live in :data:`METHODS`: a name -> ``function(calibration, evaluation)`` returning
+Methods live in :data:`METHODS`: a name -> callable ``(calibration, evaluation)`` returning
 the evaluation run's statistic normalised by the calibrated thresholds (flag where > 1 at the
-own rule). :func:`method` builds one from a *channel* function of :class:`Signals` (``q``,
-``dq``, ``tau_ext``, ``jacobian``, the pipeline and its batch result) and a calibration rule.
+own rule). :func:`method` builds one (a :class:`Method`) from a *channel* function of
+:class:`Signals` (``q``, ``dq``, ``tau_ext``, ``jacobian``, the pipeline and its batch result)
+and a calibration rule (default :func:`paper_rule`); a new statistic is one entry, e.g. with
+a function ``orthogonal_projector(jacobian)`` giving one (n, n) projector per sample::
+
+    METHODS['orthogonal'] = method(lambda s: np.linalg.norm(
+        orthogonal_projector(s.jacobian) @ s.tau_ext[..., None], axis=(-2, -1)))
 
 Writes ``bench/results/workspace_roc.json`` and ``docs/img/workspace_roc.png``.
 Run: ``.venv/bin/python bench/workspace_roc.py`` (``--quick`` for a smoke run).
@@ -149,7 +154,6 @@ def signals(pipeline: DetectionPipeline, run: SimRun) -> Signals:
 # -- methods ---------------------------------------------------------------------------------
 Channels = Callable[[Signals], FloatArray]
 Rule = Callable[[FloatArray], FloatArray]
-MethodFn = Callable[[Signals, Signals], FloatArray]
 
 
 def paper_rule(channels: FloatArray) -> FloatArray:
@@ -157,20 +161,34 @@ def paper_rule(channels: FloatArray) -> FloatArray:
     return FACTOR * np.max(np.abs(channels), axis=0)
 
 
-def method(channels: Channels, rule: Rule = paper_rule) -> MethodFn:
-    """Return a method: ``(calibration, evaluation) -> max_k |x_k| / sigma_k`` per sample.
+@dataclass(frozen=True)
+class Method:
+    """A statistic and its calibration: ``(calibration, evaluation) -> max_k |x_k| / sigma_k``.
 
-    Args:
+    Attributes:
         channels: maps a run's :class:`Signals` to what is thresholded, (N,) or (N, k).
         rule: maps the calibration run's channels to one threshold per channel, (k,).
     """
-    def normalised(calibration: Signals, evaluation: Signals) -> FloatArray:
-        cal = np.atleast_2d(channels(calibration).T).T
-        thresholds = rule(cal)
-        ev = np.atleast_2d(channels(evaluation).T).T
-        return np.asarray(np.max(np.abs(ev) / thresholds, axis=1))
 
-    return normalised
+    channels: Channels
+    rule: Rule = paper_rule
+
+    def _channels(self, s: Signals) -> FloatArray:
+        return np.atleast_2d(self.channels(s).T).T
+
+    def thresholds(self, calibration: Signals) -> FloatArray:
+        """Return the calibrated thresholds, one per channel."""
+        return self.rule(self._channels(calibration))
+
+    def __call__(self, calibration: Signals, evaluation: Signals) -> FloatArray:
+        """Return the evaluation run's statistic; the own rule flags where it exceeds 1."""
+        sigma = self.thresholds(calibration)
+        return np.asarray(np.max(np.abs(self._channels(evaluation)) / sigma, axis=1))
+
+
+def method(channels: Channels, rule: Rule = paper_rule) -> Method:
+    """Return the :class:`Method` of ``channels`` calibrated by ``rule``."""
+    return Method(channels, rule)
 
 
 def guarded_norm(s: Signals) -> FloatArray:
@@ -187,7 +205,7 @@ def observer(gain: float) -> Channels:
 
 
 #: The methods compared: name -> function(calibration, evaluation) -> normalised statistic.
-METHODS: dict[str, MethodFn] = {
+METHODS: dict[str, Method] = {
     'ours': method(guarded_norm),
     'ours_unguarded': method(lambda s: s.batch.norm),
     'residual': method(lambda s: s.tau_ext),
@@ -395,7 +413,10 @@ def run_bench(plan: Plan, log: Callable[[str], None] = print) -> dict[str, Any]:
             'all': at_false_alarm_rate(scored[name], runs, limit),
             'strong': at_false_alarm_rate(scored[name], runs, limit, STRONG)}
             for limit in EQUAL_FA}
-        methods[name] = {'label': LABELS.get(name, name), 'own_rule': own,
+        sigma = METHODS[name].thresholds(calibration)
+        methods[name] = {'label': LABELS.get(name, name),
+                         'thresholds': [round(float(v), 6) for v in sigma],
+                         'own_rule': own,
                          'at_false_alarm_rate': equal, 'roc': curve}
     return {
         'calibration': {'scenario': 'random_workspace_free', 'seed': plan.calibration_seed,
