@@ -36,7 +36,7 @@ pulsed :class:`~nullspace_collision.sim.contact.Contact` per link (``push_<link>
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -159,6 +159,68 @@ def _start(rng: np.random.Generator, slot_start: float, slot: float, duration: f
     return float(slot_start + GAP + rng.uniform() * (slot - duration - 2.0 * GAP))
 
 
+@dataclass(frozen=True)
+class _Events:
+    """What the ``pushes`` mapping says: ranges, capsules, and the presses."""
+
+    count: int
+    force: tuple[float, float]
+    duration: tuple[float, float]
+    ramp: tuple[float, float]
+    capsules: tuple[Capsule, ...]
+    press_count: int = 0
+    press_force: tuple[float, float] = (0.0, 0.0)
+    press_duration: tuple[float, float] = (0.0, 0.0)
+    direction: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+
+def _read(f: Fields, model: RobotModel) -> _Events:
+    base = _Events(count=f.integer('count', low=0, high=10000),
+                   force=_range(f, 'force', None, 0.0, 500.0, 'N'),
+                   duration=_range(f, 'duration', None, 0.01, 60.0, 's'),
+                   ramp=_range(f, 'ramp', (0.1, 0.3), 0.0, 30.0, 's'),
+                   capsules=tuple(_capsules(f, model)))
+    if not f.has('press'):
+        return base
+    g = f.sub('press', _PRESS)
+    direction = g.vector('direction', 3, low=-1.0, high=1.0)
+    if abs(float(np.linalg.norm(direction)) - 1.0) > 1e-6:
+        g.fail('direction', direction.tolist(), 'a unit vector (base frame)')
+    return replace(base, press_count=g.integer('count', low=0, high=10000),
+                   press_force=_range(g, 'force', None, 0.0, 500.0, 'N'),
+                   press_duration=_range(g, 'duration', None, 0.01, 60.0, 's'),
+                   direction=direction)
+
+
+def _draw(f: Fields, rng: np.random.Generator, spec: _Events, check: _LimitCheck,
+          start: float, length: float, press: bool) -> tuple[str, Pulse]:
+    """Draw one event's point and force until it fits the torque limits; return it."""
+    model = check.truth.model
+    q, tau = check.motion(start, length)
+    for _ in range(MAX_DRAWS):
+        rise = min(float(rng.uniform(*spec.ramp)), 0.5 * length)
+        window = pulse_window(np.arange(q.shape[0]) / CHECK_RATE, length, rise)
+        if press:
+            frame, offset = model.tip_frame, np.array(model.tcp_offset, dtype=float)
+            peak = float(rng.uniform(*spec.press_force)) * spec.direction
+        else:
+            capsule = spec.capsules[int(rng.integers(len(spec.capsules)))]
+            frame = capsule.link
+            offset, normal = capsule.draw(rng)
+            outward = model.frame_pose(q[0], frame)[:3, :3] @ normal
+            tilted = outward + TILT * rng.normal(size=3)
+            peak = float(rng.uniform(*spec.force)) * tilted / np.linalg.norm(tilted)
+        if check.holds(q, tau, window, frame, offset, peak):
+            offset.setflags(write=False)
+            peak.setflags(write=False)
+            return frame, Pulse(start=start, duration=length, ramp=rise, offset=offset,
+                                force=peak)
+    f.fail('press.force' if press else 'force',
+           list(spec.press_force if press else spec.force),
+           f'forces the arm can take within {LIMIT_MARGIN:g} of its joint torque limits (no '
+           f'draw fits the event at {start:.2f} s)')
+
+
 def parse_pushes(f: Fields, truth: Truth, program: Sequence[Segment]) -> tuple[Contact, ...]:
     """Draw the pushes and presses that the ``pushes`` mapping describes.
 
@@ -175,66 +237,27 @@ def parse_pushes(f: Fields, truth: Truth, program: Sequence[Segment]) -> tuple[C
         ConfigError: a malformed description, more events than fit in the cycle, or an event
             that cannot be drawn within the joint torque limits.
     """
-    model = truth.model
-    count = f.integer('count', low=0, high=10000)
     rng = np.random.default_rng(f.integer('seed', low=0))
-    force = _range(f, 'force', None, 0.0, 500.0, 'N')
-    duration = _range(f, 'duration', None, 0.01, 60.0, 's')
-    ramp = _range(f, 'ramp', (0.1, 0.3), 0.0, 30.0, 's')
-    capsules = _capsules(f, model)
-    press_count, press_force, press_duration = 0, (0.0, 0.0), (0.0, 0.0)
-    direction = np.zeros(3)
-    if f.has('press'):
-        g = f.sub('press', _PRESS)
-        press_count = g.integer('count', low=0, high=10000)
-        press_force = _range(g, 'force', None, 0.0, 500.0, 'N')
-        press_duration = _range(g, 'duration', None, 0.01, 60.0, 's')
-        direction = g.vector('direction', 3, low=-1.0, high=1.0)
-        if abs(float(np.linalg.norm(direction)) - 1.0) > 1e-6:
-            g.fail('direction', direction.tolist(), 'a unit vector (base frame)')
-    total = count + press_count
+    spec = _read(f, truth.model)
+    total = spec.count + spec.press_count
     if total == 0:
         return ()
     cycle = program_duration(program)
-    starts = _slots(f, cycle, total, max(duration[1], press_duration[1]))
+    starts = _slots(f, cycle, total, max(spec.duration[1], spec.press_duration[1]))
     slot = cycle / total
-    is_press = rng.permutation(np.arange(total) < press_count)
+    is_press = rng.permutation(np.arange(total) < spec.press_count)
     check = _LimitCheck(truth, program)
-    pulses: dict[str, list[Pulse]] = {c.link: [] for c in capsules}
+    pulses: dict[str, list[Pulse]] = {c.link: [] for c in spec.capsules}
     presses: list[Pulse] = []
     for k in range(total):
         press = bool(is_press[k])
-        span = press_duration if press else duration
-        length = float(rng.uniform(*span))
+        length = float(rng.uniform(*(spec.press_duration if press else spec.duration)))
         start = _start(rng, float(starts[k]), slot, length)
-        q, tau = check.motion(start, length)
-        for _ in range(MAX_DRAWS):
-            rise = min(float(rng.uniform(*ramp)), 0.5 * length)
-            window = pulse_window(np.arange(q.shape[0]) / CHECK_RATE, length, rise)
-            if press:
-                frame, offset = model.tip_frame, model.tcp_offset
-                peak = float(rng.uniform(*press_force)) * direction
-            else:
-                capsule = capsules[int(rng.integers(len(capsules)))]
-                frame = capsule.link
-                offset, normal = capsule.draw(rng)
-                outward = model.frame_pose(q[0], frame)[:3, :3] @ normal
-                tilted = outward + TILT * rng.normal(size=3)
-                peak = float(rng.uniform(*force)) * tilted / np.linalg.norm(tilted)
-            if check.holds(q, tau, window, frame, offset, peak):
-                break
-        else:
-            f.fail('press.force' if press else 'force', list(press_force if press else force),
-                   f'forces the arm can take within {LIMIT_MARGIN:g} of its joint torque '
-                   f'limits (no draw fits the event at {start:.2f} s)')
-        offset = np.array(offset, dtype=float)
-        offset.setflags(write=False)
-        peak.setflags(write=False)
-        pulse = Pulse(start=start, duration=length, ramp=rise, offset=offset, force=peak)
+        frame, pulse = _draw(f, rng, spec, check, start, length, press)
         (presses if press else pulses[frame]).append(pulse)
     contacts = [Contact(f'push_{link}', 'collision', link, items[0].offset, pulses=tuple(items))
                 for link, items in pulses.items() if items]
     if presses:
-        contacts.append(Contact('tool_press', 'manipulation', model.tip_frame,
+        contacts.append(Contact('tool_press', 'manipulation', truth.model.tip_frame,
                                 presses[0].offset, pulses=tuple(presses)))
     return tuple(contacts)
