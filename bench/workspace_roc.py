@@ -53,9 +53,11 @@ from detection_quality import identified_config, load_average, save
 import numpy as np
 from numpy.typing import NDArray
 
+from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.baselines import MomentumObserver
 from nullspace_collision.core.detector import BatchResult, DetectionPipeline
+from nullspace_collision.core.nullspace import NullSpaceProjector
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, parse_scenario
 
 FloatArray = NDArray[np.float64]
@@ -168,22 +170,27 @@ class Method:
     Attributes:
         channels: maps a run's :class:`Signals` to what is thresholded, (N,) or (N, k).
         rule: maps the calibration run's channels to one threshold per channel, (k,).
+        fit: for a statistic with parameters estimated on the calibration run (a noise
+            covariance): maps the calibration run's :class:`Signals` to ``channels``.
     """
 
     channels: Channels
     rule: Rule = paper_rule
+    fit: Callable[[Signals], Channels] | None = None
 
-    def _channels(self, s: Signals) -> FloatArray:
-        return np.atleast_2d(self.channels(s).T).T
+    def _channels(self, calibration: Signals, s: Signals) -> FloatArray:
+        fn = self.channels if self.fit is None else self.fit(calibration)
+        return np.atleast_2d(fn(s).T).T
 
     def thresholds(self, calibration: Signals) -> FloatArray:
         """Return the calibrated thresholds, one per channel."""
-        return self.rule(self._channels(calibration))
+        return self.rule(self._channels(calibration, calibration))
 
     def __call__(self, calibration: Signals, evaluation: Signals) -> FloatArray:
         """Return the evaluation run's statistic; the own rule flags where it exceeds 1."""
         sigma = self.thresholds(calibration)
-        return np.asarray(np.max(np.abs(self._channels(evaluation)) / sigma, axis=1))
+        return np.asarray(np.max(np.abs(self._channels(calibration, evaluation)) / sigma,
+                                 axis=1))
 
 
 def method(channels: Channels, rule: Rule = paper_rule) -> Method:
@@ -194,6 +201,30 @@ def method(channels: Channels, rule: Rule = paper_rule) -> Method:
 def guarded_norm(s: Signals) -> FloatArray:
     """Return ``||tau_n|| / max(1, gain / gain_limit)``: the pipeline's decision statistic."""
     return s.batch.norm / np.maximum(1.0, s.batch.gain / s.pipeline.gain_limit)
+
+
+def projected(projection: str) -> Callable[[Signals], Channels]:
+    """Return the fit of the statistic of ``projection`` (the detector's, see core.nullspace).
+
+    ``'orthogonal'``: ``||tau_n||`` of the least-squares projection; ``'whitened'``: the
+    Mahalanobis norm of the generalised least-squares residual, with the noise covariance of
+    ``tau_ext`` estimated on the calibration run (as ``calibrate --statistic whitened`` does).
+    """
+    def fit(calibration: Signals) -> Channels:
+        pipe = calibration.pipeline
+        sigma = noise_covariance(calibration.tau_ext) if projection == 'whitened' else None
+        proj = NullSpaceProjector(6, pipe.model.n, pipe.projector.directions,
+                                  projection=projection, noise_covariance=sigma)  # type: ignore[arg-type]
+
+        def statistic(s: Signals) -> FloatArray:
+            tau_n = proj.torque(s.jacobian, s.tau_ext)
+            if proj.whitening is not None:
+                tau_n = tau_n @ proj.whitening.T
+            return np.asarray(np.linalg.norm(tau_n, axis=-1))
+
+        return statistic
+
+    return fit
 
 
 def observer(gain: float) -> Channels:
@@ -208,11 +239,15 @@ def observer(gain: float) -> Channels:
 METHODS: dict[str, Method] = {
     'ours': method(guarded_norm),
     'ours_unguarded': method(lambda s: s.batch.norm),
+    'orthogonal': Method(guarded_norm, fit=projected('orthogonal')),  # gain 1: no guard
+    'whitened': Method(guarded_norm, fit=projected('whitened')),
     'residual': method(lambda s: s.tau_ext),
     'mo20': method(observer(20.0)),
 }
 LABELS = {'ours': 'null space, guarded (ours, shipped)',
           'ours_unguarded': 'null space, no guard (paper)',
+          'orthogonal': 'null space, orthogonal projection',
+          'whitened': 'null space, whitened statistic',
           'residual': 'per-joint residual', 'mo20': 'momentum observer K=20'}
 
 
