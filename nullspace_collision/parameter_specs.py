@@ -163,6 +163,14 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'projector gain above which a sample is degraded (near a singularity) and '
                   'the threshold is scaled by gain / gain_limit', live=True,
                   number=GAIN_LIMIT_RANGE),
+    ParameterSpec('position_margin', 'float', 0.5,
+                  'joint_states positions up to this far beyond the URDF joint limits are '
+                  'plausible (farther: the message is refused as corrupt)',
+                  number=NumberRange(low=0.0, unit='rad')),
+    ParameterSpec('plausibility_factor', 'float', 4.0,
+                  'joint_states velocities and efforts up to this multiple of the URDF '
+                  'velocity and effort limits are plausible (more: refused as corrupt)',
+                  number=NumberRange(low=1.0)),
     ParameterSpec('min_rate', 'float', 50.0,
                   'input rate below which diagnostics warn (0: never)', live=True,
                   number=NumberRange(low=0.0, high=1.0e5, unit='Hz')),

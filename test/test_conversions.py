@@ -148,3 +148,22 @@ def test_writer_fills_the_same_message() -> None:
         writer.fill(Time(), np.ones(5))
     with pytest.raises(InvalidValue, match='field'):
         JointStateWriter(ARM, field='torque')
+
+
+def test_plausibility_bounds_follow_their_parameters_and_name_them() -> None:
+    """A wider position_margin and plausibility_factor accept an arm beyond a narrow URDF."""
+    from nullspace_collision.exceptions import InvalidValue
+    from nullspace_collision.nodes.conversions import InputBounds
+
+    lower, upper = np.full(6, -2.618), np.full(6, 2.618)  # a URDF's +-150 degrees
+    narrow = InputBounds.from_limits(lower, upper, np.full(6, 3.14), np.full(6, 30.0))
+    wide = InputBounds.from_limits(lower, upper, np.full(6, 3.14), np.full(6, 30.0),
+                                   factor=6.0, margin=0.6)
+    q = np.full(6, np.pi)  # the arm really reaches +-180 degrees
+    with pytest.raises(InvalidValue, match='position_margin 0.5 rad'):
+        narrow.check('position', q, ARM)
+    wide.check('position', q, ARM)
+    tau = np.full(6, 174.0)  # and really applies 174 N·m
+    with pytest.raises(InvalidValue, match='plausibility_factor 4 x'):
+        narrow.check('effort', tau, ARM)
+    wide.check('effort', tau, ARM)

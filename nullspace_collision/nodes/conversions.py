@@ -201,19 +201,21 @@ class InputBounds:
                     f'joint_states.{field}', f'{values[j]:.6g} at {names[j]}',
                     f'a plausible position in [{self.position_low[j]:.4g}, '
                     f'{self.position_high[j]:.4g}] rad (the URDF limits +- '
-                    f'{self.margin:g} rad)')
+                    f'position_margin {self.margin:g} rad)')
             return
         bound = self.velocity_max if field == 'velocity' else self.effort_max
         bad = np.abs(values) > bound
         if bad.any():
             j = int(np.argmax(bad))
             if field == 'velocity':
-                what = f'|velocity| <= {bound[j]:.4g} rad/s ({self.factor:g} x the URDF limit)'
+                what = (f'|velocity| <= {bound[j]:.4g} rad/s (plausibility_factor '
+                        f'{self.factor:g} x the URDF limit)')
             elif self.effort_unit == 'current':
-                what = (f'|current| <= {bound[j]:.4g} A ({self.factor:g} x the URDF effort limit '
-                        f'/ torque constant)')
+                what = (f'|current| <= {bound[j]:.4g} A (plausibility_factor {self.factor:g} x '
+                        f'the URDF effort limit / torque constant)')
             else:
-                what = f'|torque| <= {bound[j]:.4g} N·m ({self.factor:g} x the URDF effort limit)'
+                what = (f'|torque| <= {bound[j]:.4g} N·m (plausibility_factor {self.factor:g} '
+                        f'x the URDF effort limit)')
             raise InvalidValue(f'joint_states.{field}', f'{values[j]:.6g} at {names[j]}',
                                f'a plausible value: {what}')
 

@@ -78,7 +78,7 @@ from ..config import DetectorConfig, build_pipeline
 from ..core.detector import DetectionPipeline, StepResult
 from ..core.nullspace import NullSpaceProjector
 from ..exceptions import NullspaceCollisionError
-from .conversions import InputBounds, JointStateReader
+from .conversions import PLAUSIBILITY_FACTOR, POSITION_MARGIN, InputBounds, JointStateReader
 from .detector_status import DetectorDiagnostics
 from .input_health import WARN_HOLD, InputEvents, InputHealth
 from .parameters import declare_detector_parameters, live_changes, read_detector_config
@@ -117,17 +117,20 @@ MIN_CHANGE_INTERVAL = 0.05
 _F = TypeVar('_F', bound=Callable[..., Any])
 
 
-def input_bounds(pipeline: DetectionPipeline) -> InputBounds:
+def input_bounds(pipeline: DetectionPipeline, factor: float = PLAUSIBILITY_FACTOR,
+                 margin: float = POSITION_MARGIN) -> InputBounds:
     """Return the plausible input values for ``pipeline``'s arm (model joint order).
 
     The URDF's position, velocity and effort limits with the rule of
-    :class:`~nullspace_collision.nodes.conversions.InputBounds`; motor currents are bounded
-    through the estimator's torque constants.
+    :class:`~nullspace_collision.nodes.conversions.InputBounds` (``plausibility_factor`` and
+    ``position_margin``: a URDF may be narrower than what the arm really does); motor
+    currents are bounded through the estimator's torque constants.
     """
     model, estimator = pipeline.model, pipeline.estimator
     return InputBounds.from_limits(model.lower, model.upper, model.velocity_limit,
                                    model.effort_limit, effort_unit=estimator.effort_unit,
-                                   torque_constants=estimator.torque_constants)
+                                   torque_constants=estimator.torque_constants,
+                                   factor=factor, margin=margin)
 
 
 def _guarded(what: str) -> Callable[[_F], _F]:
@@ -166,7 +169,8 @@ class DetectorNode(Node):
         super().__init__(node_name, **kwargs)
         declare_detector_parameters(self, config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._bounds = input_bounds(pipeline)
+        self._bounds = input_bounds(pipeline, config.plausibility_factor,
+                                    config.position_margin)
         self._health = InputHealth(time.monotonic())
         self._outputs = DetectorOutputs(self, pipeline.joint_names)
         self._processor = SampleProcessor(
