@@ -42,8 +42,9 @@ from typing import Any
 
 from benchinfo import print_table, write_result
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from nullspace_collision.arrays import BoolArray, FloatArray
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import (
     DetectorConfig,
@@ -68,9 +69,6 @@ from nullspace_collision.sim import (
     parse_scenario,
     sample_program,
 )
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 NAME = 'detection_quality'
 REPO = Path(__file__).resolve().parents[1]

@@ -53,15 +53,13 @@ from detection_quality import identified_config, load_average, save
 import numpy as np
 from numpy.typing import NDArray
 
+from nullspace_collision.arrays import BoolArray, FloatArray
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.baselines import MomentumObserver
 from nullspace_collision.core.detector import BatchResult, DetectionPipeline
 from nullspace_collision.core.nullspace import NullSpaceProjector
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, parse_scenario
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 NAME = 'workspace_roc'
 REPO = Path(__file__).resolve().parents[1]

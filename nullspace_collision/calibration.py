@@ -26,8 +26,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .arrays import FloatArray
 from .core.detector import PAPER_SAFETY_FACTOR, DetectionPipeline
 from .core.runs import true_runs
 from .exceptions import InvalidValue
@@ -35,7 +35,6 @@ from .exceptions import InvalidValue
 __all__ = ['CHI2_LEVEL', 'Calibration', 'calibration_from_norms', 'chi2_threshold',
            'guarded_statistic', 'noise_covariance']
 
-FloatArray = NDArray[np.float64]
 
 #: Default per-sample false-alarm probability of the chi-square rule [-].
 CHI2_LEVEL = 1e-6

@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import yaml
 
+from .arrays import BoolArray, FloatArray
 from .core.compensation import (
     FrictionParameters,
     GravityBasis,
@@ -75,8 +76,6 @@ __all__ = [
     'save_payloads',
 ]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 #: Version of the compensation file format this module reads and writes.
 FORMAT_VERSION = 1

@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .arrays import FloatArray
 from .core.compensation import FrictionParameters, TorqueEstimator
 from .core.detector import CollisionDetector, DetectionPipeline
 from .core.model import RobotModel
@@ -68,7 +68,6 @@ __all__ = [
     'unknown_parameters',
 ]
 
-FloatArray = NDArray[np.float64]
 
 
 # -- value checks --------------------------------------------------------------------------

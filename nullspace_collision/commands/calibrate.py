@@ -51,6 +51,7 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..calibration import (
     CHI2_LEVEL,
     Calibration,
@@ -74,7 +75,6 @@ __all__ = [
     'write_threshold',
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Time constant of the causal velocity filter used when a bag has no velocities [s].
 VELOCITY_TIME_CONSTANT = 0.01

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 import yaml
 
 from .. import __version__
+from ..arrays import FloatArray
 from ..compensation_file import (
     CompensationParameters,
     PayloadSegment,
@@ -69,7 +70,6 @@ __all__ = [
     'result_to_dict',
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Window of the offline differentiation when a bag has no velocities [s].
 VELOCITY_WINDOW = 0.05

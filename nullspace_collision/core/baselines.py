@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
 from .detector import PAPER_SAFETY_FACTOR
 from .model import RobotModel
@@ -38,7 +39,6 @@ __all__ = [
     'calibrate_joint_thresholds',
 ]
 
-FloatArray = NDArray[np.float64]
 
 
 def calibrate_joint_thresholds(residuals: ArrayLike,

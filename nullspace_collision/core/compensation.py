@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import pinocchio as pin
 
+from ..arrays import FloatArray
 from ..exceptions import ConfigError, DimensionMismatch, InvalidValue
 from .kinematics import Kinematics, unsupported_joints
 from .model import VECTORISED_MIN_BATCH_GRAVITY, RobotModel
@@ -44,7 +45,6 @@ __all__ = [
     'sigmoid_friction',
 ]
 
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 EffortUnit = Literal['current', 'torque']
 GravityChoice = Literal['urdf', 'identified', 'none']

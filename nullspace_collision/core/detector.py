@@ -33,8 +33,9 @@ import math
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..arrays import BoolArray, FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
 from ..values import NumberRange
 from .compensation import TorqueEstimator
@@ -57,8 +58,6 @@ __all__ = [
     'TaskFrame',
 ]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 TaskFrame = Literal['base', 'tool']
 
 #: Projector gain above which a sample is degraded (typical xArm 6 working postures, tool

@@ -32,14 +32,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 import pinocchio as pin
 
+from ..arrays import FloatArray
 from ..exceptions import ConfigError, DimensionMismatch, InvalidValue
 
 __all__ = ['CHUNK', 'SUPPORTED_JOINTS', 'Kinematics', 'unsupported_joints']
 
-FloatArray = NDArray[np.float64]
 
 #: Samples evaluated at once: small enough that a chunk's arrays stay in the CPU caches.
 CHUNK = 4096

@@ -22,12 +22,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import pinocchio as pin
 
+from ..arrays import FloatArray
 from ..exceptions import ConfigError, DimensionMismatch, InvalidValue, UnknownName
 from .kinematics import Kinematics, unsupported_joints
 
 __all__ = ['VECTORISED_MIN_BATCH', 'VECTORISED_MIN_BATCH_GRAVITY', 'RobotModel', 'skew']
 
-FloatArray = NDArray[np.float64]
 
 #: Standard gravity [m/s^2] along -z of the base frame.
 GRAVITY = 9.80665

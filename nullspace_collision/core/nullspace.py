@@ -51,8 +51,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..arrays import BoolArray, FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue, NoStaticRedundancy
 
 __all__ = [
@@ -74,8 +75,6 @@ DEPENDENT_RCOND = 1e-9
 #: used. The LU inverse is then accurate to about ``1e10 * 2e-16 = 2e-6`` relative at worst.
 FAST_INVERSE_MAX_CONDITION = 1e10
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 Projection = Literal['paper', 'orthogonal', 'whitened']
 
 #: The projections :class:`NullSpaceProjector` offers (see its docstring).

@@ -26,8 +26,9 @@ import math
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
 from .nullspace import null_space_torque
 
@@ -51,7 +52,6 @@ __all__ = [
     'paper_study',
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Inverse-kinematics branch: ``'down'`` has ``q2 >= 0``, ``'up'`` has ``q2 <= 0``. For a target
 #: on the +x axis (the paper's), the elbow is then below or above the x axis.

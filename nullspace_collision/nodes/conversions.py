@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sensor_msgs.msg import JointState
 
+from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
 
 __all__ = [
@@ -45,7 +46,6 @@ __all__ = [
     'stamp_to_ns',
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Plausible |velocity| and |effort| as a multiple of the URDF's velocity and effort limits.
 PLAUSIBILITY_FACTOR = 4.0

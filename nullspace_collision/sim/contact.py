@@ -36,12 +36,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray
 from ..core.model import RobotModel
 from .motion import Trajectory
 
 __all__ = ['Contact', 'ContactForces', 'Gauge', 'Pulse', 'evaluate_contacts', 'pulse_window']
 
-FloatArray = NDArray[np.float64]
 ContactKind = Literal['manipulation', 'collision']
 
 

@@ -8,14 +8,13 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
-from numpy.typing import NDArray
 import yaml
 
+from ..arrays import FloatArray
 from ..exceptions import ConfigError
 
 __all__ = ['Fields', 'read_yaml']
 
-FloatArray = NDArray[np.float64]
 
 _MISSING = object()
 

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import pinocchio as pin
 
+from ..arrays import FloatArray
 from ..core.model import RobotModel
 
 __all__ = [
@@ -46,7 +47,6 @@ __all__ = [
     'segment_start',
 ]
 
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

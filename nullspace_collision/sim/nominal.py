@@ -10,9 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-from numpy.typing import NDArray
-
+from ..arrays import FloatArray
 from ..core.compensation import FrictionParameters, TorqueEstimator
 from ..core.model import RobotModel
 from .fields import Fields, read_yaml
@@ -20,7 +18,6 @@ from .share import config_path
 
 __all__ = ['NominalParameters', 'load_nominal']
 
-FloatArray = NDArray[np.float64]
 
 _KEYS = (
     'robot_description_file', 'tip_frame', 'tcp_offset', 'joint_names', 'task_directions',

@@ -39,8 +39,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..core.model import RobotModel
 from .contact import Contact, Pulse, pulse_window
 from .fields import Fields
@@ -49,7 +49,6 @@ from .truth import Truth
 
 __all__ = ['GAP', 'LIMIT_MARGIN', 'PUSH_KEYS', 'Capsule', 'parse_pushes']
 
-FloatArray = NDArray[np.float64]
 
 #: The keys of a ``pushes`` mapping.
 PUSH_KEYS = ('count', 'seed', 'force', 'duration', 'ramp', 'links', 'press')

@@ -47,9 +47,9 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
-from numpy.typing import NDArray
 import pinocchio as pin
 
+from ..arrays import FloatArray
 from ..core.model import RobotModel
 from ..exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
 from ..values import is_number
@@ -77,7 +77,6 @@ __all__ = [
     'step_collision',
 ]
 
-FloatArray = NDArray[np.float64]
 
 _TOP = ('description', 'rate_hz', 'cycles', 'loop', 'truth', 'noise', 'motion', 'gauges',
         'contacts', 'pushes')

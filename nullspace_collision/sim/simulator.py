@@ -33,6 +33,7 @@ from typing import Any, get_type_hints
 import numpy as np
 from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..exceptions import ConfigError, InvalidValue
 from .contact import evaluate_contacts
 from .motion import sample_program
@@ -41,7 +42,6 @@ from .truth import Truth
 
 __all__ = ['EPOCH_NS', 'SimRun', 'SimSample', 'Simulator']
 
-FloatArray = NDArray[np.float64]
 
 #: Stamp of the first sample [ns]: 2023-11-14T22:13:20Z, so bags show a plausible date.
 EPOCH_NS = 1_700_000_000_000_000_000

@@ -46,9 +46,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 import pinocchio as pin
 
+from ..arrays import FloatArray
 from ..core.compensation import FrictionParameters, sigmoid_friction
 from ..core.model import GRAVITY, RobotModel
 from ..exceptions import DimensionMismatch, InvalidValue
@@ -64,7 +65,6 @@ __all__ = [
     'noise_levels',
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: The xArm 6 joints, in URDF order.
 JOINT_NAMES = ('joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6')

@@ -11,6 +11,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...arrays import BoolArray, FloatArray
 from ...exceptions import InvalidValue
 from ..compensation import FrictionParameters, GravityBasis
 from ..model import RobotModel
@@ -20,8 +21,6 @@ from .signals import active_motion, check_recording, dynamic_torque, smoothed_de
 
 __all__ = ['FrictionFit', 'JointFrictionFit', 'OffsetModel', 'identify_friction']
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
 OffsetModel = Literal['model', 'mean']
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...arrays import BoolArray, FloatArray
 from ...exceptions import InvalidValue
 from ..compensation import FrictionParameters, GravityBasis, IdentifiedGravity, sigmoid_friction
 from ..model import RobotModel
@@ -18,8 +19,6 @@ from .signals import check_recording, dynamic_torque, reversal_mask, smoothed_de
 
 __all__ = ['GravityFit', 'identify_gravity']
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

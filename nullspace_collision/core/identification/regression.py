@@ -8,11 +8,12 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from ...arrays import FloatArray
 
 __all__ = ['MAX_CONDITION', 'Regression', 'finite_or_none', 'least_squares', 'r_squared']
 
-FloatArray = NDArray[np.float64]
 
 #: Regressions whose condition number (unit-norm columns) exceeds this are refused.
 MAX_CONDITION = 1e4

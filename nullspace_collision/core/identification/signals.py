@@ -4,8 +4,9 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ...arrays import BoolArray, FloatArray
 from ...exceptions import DimensionMismatch, InvalidValue
 from ..model import RobotModel
 
@@ -19,8 +20,6 @@ __all__ = [
     'smoothed_derivative',
 ]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 def check_series(name: str, value: ArrayLike, n: int, length: int | None = None) -> FloatArray:

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...arrays import BoolArray, FloatArray
 from ...exceptions import DimensionMismatch, InvalidValue
 from ..model import GRAVITY, RobotModel
 from .regression import Regression, finite_or_none, least_squares, r_squared
@@ -18,8 +19,6 @@ from .signals import check_recording
 
 __all__ = ['TorqueConstantFit', 'identify_torque_constants', 'payload_torque', 'posture_labels']
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
 
 
