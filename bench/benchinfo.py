@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import argparse
 import datetime as dt
 import json
 import os
@@ -76,3 +77,29 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f'{value:.4g}'
     return str(value)
+
+
+def bench_parser(doc: str, name: str, plot: Path, quick: str) -> argparse.ArgumentParser:
+    """Return the argument parser a simulation benchmark shares: --quick, --out, --plot.
+
+    Args:
+        doc: the script's docstring (its first line describes it).
+        name: the result's name (``bench/results/<name>.json``).
+        plot: the default plot file.
+        quick: what ``--quick`` runs.
+    """
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help=quick)
+    parser.add_argument('--out', help=f'result file (default bench/results/{name}.json)')
+    parser.add_argument('--plot', help=f'plot file (default {plot})')
+    return parser
+
+
+def save_figure(fig: Any, path: Path) -> Path:
+    """Write a matplotlib figure to ``path`` (folders made) at 100 dpi, close it, return path."""
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

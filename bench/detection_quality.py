@@ -29,7 +29,6 @@ Run: ``.venv/bin/python bench/detection_quality.py`` (``--quick`` for a smoke ru
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Iterable, Sequence
 import copy
 from dataclasses import dataclass, field
@@ -40,7 +39,7 @@ import sys
 import time
 from typing import Any
 
-from benchinfo import print_table, write_result
+from benchinfo import bench_parser, print_table, save_figure, write_result
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -926,18 +925,13 @@ def plot(payload: dict[str, Any], methods: Sequence[str], path: Path) -> Path:
     fig.suptitle('Terminal-link collisions on the simulated xArm 6: detection delay vs force',
                  fontsize=10)
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; return 0."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--quick', action='store_true', help='a smoke run: one seed, few cases')
-    parser.add_argument('--out', help='result file (default bench/results/detection_quality.json)')
-    parser.add_argument('--plot', help=f'plot file (default {PLOT.relative_to(REPO)})')
+    parser = bench_parser(__doc__, NAME, PLOT.relative_to(REPO),
+                          'a smoke run: one seed, few cases')
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else Plan()
     start = time.monotonic()

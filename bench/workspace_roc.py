@@ -39,7 +39,6 @@ Run: ``.venv/bin/python bench/workspace_roc.py`` (``--quick`` for a smoke run).
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Sequence
 import copy
 from dataclasses import dataclass
@@ -48,7 +47,7 @@ import sys
 import time
 from typing import Any
 
-from benchinfo import print_table
+from benchinfo import bench_parser, print_table, save_figure
 from detection_quality import identified_config, load_average, save
 import numpy as np
 from numpy.typing import NDArray
@@ -533,18 +532,12 @@ def plot(payload: dict[str, Any], path: Path) -> Path:
     fig.suptitle(f"random_workspace: {ev['pushes']} hand pushes, {ev['duration_s'] / 60:.0f} "
                  f"min, threshold multiplier swept (dots: 1.2 x calibration max)", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; return 0."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--quick', action='store_true', help='a smoke run: one short seed')
-    parser.add_argument('--out', help='result file (default bench/results/workspace_roc.json)')
-    parser.add_argument('--plot', help=f'plot file (default {PLOT.relative_to(REPO)})')
+    parser = bench_parser(__doc__, NAME, PLOT.relative_to(REPO), 'a smoke run: one short seed')
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else Plan()
     start = time.monotonic()
