@@ -32,13 +32,14 @@ from std_srvs.srv import Trigger
 
 from nullspace_collision.config import DetectorConfig, build_pipeline
 from nullspace_collision.nodes.conversions import joint_state, stamp_to_ns
+from nullspace_collision.nodes.processing import FAIL_SAFE_NO_SAMPLE
 
 ARM = tuple(f'joint{i}' for i in range(1, 7))
 #: Names as a driver with a gripper might send them: shuffled, with an extra joint.
 SENT = ('joint3', 'gripper', 'joint1', 'joint6', 'joint2', 'joint5', 'joint4')
 DEADLINE = 20.0
 MODULE = 'nullspace_collision.nodes.detector_node'
-OK, ERROR = DiagnosticStatus.OK, DiagnosticStatus.ERROR
+OK, ERROR, STALE = DiagnosticStatus.OK, DiagnosticStatus.ERROR, DiagnosticStatus.STALE
 
 
 def node_command(*params: str) -> list[str]:
@@ -58,6 +59,7 @@ class Probe:
     norm: list[float] = field(default_factory=list)
     tau_n: list[JointState] = field(default_factory=list)
     tau_ext: list[JointState] = field(default_factory=list)
+    stamped: list[DiagnosticArray] = field(default_factory=list)
     diagnostics: list[Any] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -78,6 +80,8 @@ class Probe:
                                   self.tau_n.append, reliable),
             n.create_subscription(JointState, '/detector/external_torque',
                                   self.tau_ext.append, reliable),
+            n.create_subscription(DiagnosticArray, '/detector/collision_stamped',
+                                  self.stamped.append, reliable),
             n.create_subscription(DiagnosticArray, '/diagnostics',
                                   lambda m: self.diagnostics.extend(
                                       s for s in m.status if 'detector' in s.name), reliable),
@@ -239,6 +243,13 @@ def test_outputs_equal_the_core(start: Callable) -> None:
     np.testing.assert_allclose(probe.norm, expected.norm, atol=1e-9)
     assert probe.collision == list(expected.collision)
     assert 0 < sum(probe.collision) < count
+    # The stamped decision: the input's stamp and frame, ERROR exactly where Bool is true.
+    probe.spin_until(lambda: len(probe.stamped) >= count, 'the stamped decisions')
+    decisions = [m for m in probe.stamped if m.status[0].message != FAIL_SAFE_NO_SAMPLE]
+    assert [stamp_to_ns(m.header.stamp) for m in decisions] == stamps
+    assert all(m.header.frame_id == 'base' for m in decisions)
+    assert [m.status[0].level == ERROR for m in decisions] == list(expected.collision)
+    assert all(m.status[0].level in (OK, ERROR) for m in decisions)
     probe.spin_until(lambda: any(values(s).get('messages processed') == str(count)
                                  for s in probe.diagnostics), 'diagnostics with the count')
     last = values(probe.diagnostics[-1])
@@ -319,6 +330,12 @@ def test_stale_input(start: Callable, fail_safe: bool) -> None:
     if fail_safe:
         probe.spin_until(lambda: len(probe.collision) > seen, 'a fail-safe collision')
         assert all(probe.collision[seen:])
+        # On the stamped topic: STALE, said to be for no sample, after the sample's OK.
+        probe.spin_until(lambda: probe.stamped[-1].status[0].message == FAIL_SAFE_NO_SAMPLE,
+                         'a stamped fail-safe message')
+        ok = [stamp_to_ns(m.header.stamp) for m in probe.stamped if m.status[0].level == OK]
+        assert ok == [1]
+        assert probe.stamped[-1].status[0].level == STALE
     else:
         assert values(stale)['fail-safe collisions sent'] == '0'
         assert len(probe.collision) == seen

@@ -9,6 +9,10 @@ every valid message, publishes with the message's ``header.stamp``:
 - ``~/null_space_torque_norm`` (std_msgs/Float64): ``||tau_n||`` [N·m];
 - ``~/null_space_torque``, ``~/external_torque`` (sensor_msgs/JointState, in ``effort``)
   [N·m];
+- ``~/collision_stamped`` (diagnostic_msgs/DiagnosticArray, one status): the decision with
+  the input's ``header``, level OK, ERROR (collision) or STALE (fail-safe), for consumers that
+  pair decisions with samples (published while it has a subscriber; see
+  :class:`~nullspace_collision.nodes.processing.DetectorOutputs`);
 
 and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and on every change of state.
 Service ``~/reset`` (std_srvs/Trigger) clears the decision state.
@@ -31,8 +35,9 @@ Diagnostic levels:
 ``fail_safe`` (default true): while the input is stale or invalid the node cannot tell that
 there is no collision, so it publishes ``~/collision`` true (for each invalid message, at the
 watchdog rate while stale, and as the decision of a repeated sample while stale); the numeric
-topics are only published for valid input. The first new valid message returns the output to
-the detector's decision.
+topics are only published for valid input. On ``~/collision_stamped`` a fail-safe message for
+no sample carries the node's clock and says so in its status message. The first new valid
+message returns the output to the detector's decision.
 
 Velocity: with ``friction_compensation`` and a message without velocities, the velocity is
 estimated from the positions and stamps (:class:`~nullspace_collision.core.compensation.

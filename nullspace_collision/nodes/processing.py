@@ -7,6 +7,10 @@ through the :class:`~nullspace_collision.core.detector.DetectionPipeline` in run
 vectorised call for a backlog) and publishes every result with its input's stamp on
 :class:`DetectorOutputs`. What it sees goes to the shared
 :class:`~nullspace_collision.nodes.input_health.InputHealth`.
+
+``~/collision`` (std_msgs/Bool) carries no stamp, so a consumer that must pair each decision
+with its input sample (the demo, an offline comparison) subscribes ``~/collision_stamped``
+instead: the same decision with the input's ``header`` (see :class:`DetectorOutputs`).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import math
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -28,7 +33,14 @@ from ..exceptions import NullspaceCollisionError
 from .conversions import JointSample, JointStateReader, JointStateWriter
 from .input_health import InputHealth
 
-__all__ = ['OUTPUT_DEPTH', 'DetectorOutputs', 'LatencyStats', 'SampleProcessor']
+__all__ = [
+    'FAIL_SAFE_NO_SAMPLE',
+    'FAIL_SAFE_SAMPLE',
+    'OUTPUT_DEPTH',
+    'DetectorOutputs',
+    'LatencyStats',
+    'SampleProcessor',
+]
 
 #: Output queues (reliable): a backlog taken at once is published as a burst of up to
 #: ``MAX_BATCH`` messages per topic; a shallower writer history would overwrite outputs
@@ -38,6 +50,13 @@ OUTPUT_DEPTH = 1000
 LATENCY_WINDOW = 2048
 #: Time constant of the velocity estimate used when messages carry no velocity [s].
 VELOCITY_TIME_CONSTANT = 0.01
+#: ``~/collision_stamped`` status messages: the decision on a sample, and the two fail-safe
+#: cases (a sample taken while the input was stale; no sample at all: the watchdog while the
+#: input is stale, or an invalid message).
+NO_COLLISION = 'no collision'
+COLLISION = 'collision'
+FAIL_SAFE_SAMPLE = 'collision (fail-safe: the input was stale)'
+FAIL_SAFE_NO_SAMPLE = 'collision (fail-safe: no valid sample)'
 
 Run = list[tuple[JointState, JointSample, np.ndarray]]
 
@@ -68,7 +87,25 @@ class DetectorOutputs:
     """The detector's output topics, each result published with its input's stamp.
 
     ``~/collision`` (Bool), ``~/null_space_torque_norm`` (Float64), ``~/null_space_torque`` and
-    ``~/external_torque`` (JointState, values in ``effort``), all reliable.
+    ``~/external_torque`` (JointState, values in ``effort``), all reliable; and
+    ``~/collision_stamped``, the decision with the input's ``header``, for consumers that must
+    pair decisions with input samples.
+
+    ``~/collision_stamped`` is a diagnostic_msgs/DiagnosticArray with one DiagnosticStatus:
+    common_interfaces has no stamped Bool, and of its stamped messages this is the one whose
+    fields mean what they would carry here: ``header`` the input's stamp and frame, ``level``
+    OK (no collision), ERROR (collision detected) or STALE (collision published by the
+    fail-safe because the input is stale or invalid), ``message`` one of
+    :data:`NO_COLLISION`, :data:`COLLISION`, :data:`FAIL_SAFE_SAMPLE` and
+    :data:`FAIL_SAFE_NO_SAMPLE`, ``name`` the node's. A fail-safe message published between
+    samples (:meth:`fail_safe`) has no input: it carries the node's clock and
+    :data:`FAIL_SAFE_NO_SAMPLE`, so that a consumer counts it apart from the decisions. The
+    fixed-size alternatives (a Vector3Stamped, a Header with the decision in ``frame_id``)
+    would have to give their fields another meaning, and rclpy publishes any of them at about
+    the same cost (20-27 µs per message measured on the 2-core VM for Bool, Header,
+    Vector3Stamped and this one, a subscriber matched). To keep the node's work per message
+    where it was when nobody listens, the topic is only published while it has a subscriber
+    (checked once per batch, :meth:`refresh`, about 1.3 µs).
 
     Args:
         node: the node that owns the publishers.
@@ -80,30 +117,68 @@ class DetectorOutputs:
         self.norm = node.create_publisher(Float64, '~/null_space_torque_norm', OUTPUT_DEPTH)
         self.tau_n = node.create_publisher(JointState, '~/null_space_torque', OUTPUT_DEPTH)
         self.tau_ext = node.create_publisher(JointState, '~/external_torque', OUTPUT_DEPTH)
+        self.stamped = node.create_publisher(DiagnosticArray, '~/collision_stamped',
+                                             OUTPUT_DEPTH)
         self._tau_n = JointStateWriter(joint_names)
         self._tau_ext = JointStateWriter(joint_names)
         self._bool = Bool()
         self._float = Float64()
+        self._status = DiagnosticStatus(name=f'{node.get_fully_qualified_name()}: collision')
+        self._stamped = DiagnosticArray(status=[self._status])
+        self._clock = node.get_clock()
+        self._stamped_wanted = False
         #: collisions published because the input was stale or invalid.
         self.fail_safe_sent = 0
 
+    def refresh(self) -> None:
+        """Look whether ``~/collision_stamped`` has a subscriber (once per batch)."""
+        self._stamped_wanted = self.stamped.get_subscription_count() > 0
+
     def publish(self, msg: JointState, collision: bool, norm: float, tau_n: np.ndarray,
-                tau_ext: np.ndarray) -> None:
-        """Publish one result, stamped and framed as the input ``msg``."""
+                tau_ext: np.ndarray, fail_safe: bool = False) -> None:
+        """Publish one result, stamped and framed as the input ``msg``.
+
+        Args:
+            msg: the input.
+            collision: the detector's decision.
+            norm: ``||tau_n||`` [N·m].
+            tau_n: the null-space torque [N·m].
+            tau_ext: the external torque [N·m].
+            fail_safe: the input was stale when ``msg`` came: publish a collision whatever
+                the decision.
+        """
         stamp = msg.header.stamp
         frame = msg.header.frame_id
-        self._bool.data = bool(collision)
+        self._bool.data = bool(collision) or fail_safe
         self.collision.publish(self._bool)
         self._float.data = float(norm)
         self.norm.publish(self._float)
         self.tau_n.publish(self._tau_n.fill(stamp, tau_n, frame))
         self.tau_ext.publish(self._tau_ext.fill(stamp, tau_ext, frame))
+        if self._stamped_wanted:
+            if fail_safe:
+                self._status.level, self._status.message = DiagnosticStatus.STALE, \
+                    FAIL_SAFE_SAMPLE
+            elif collision:
+                self._status.level, self._status.message = DiagnosticStatus.ERROR, COLLISION
+            else:
+                self._status.level, self._status.message = DiagnosticStatus.OK, NO_COLLISION
+            header = self._stamped.header
+            header.stamp, header.frame_id = stamp, frame
+            self.stamped.publish(self._stamped)
 
     def fail_safe(self) -> None:
         """Publish ``~/collision`` true: the input cannot vouch for the arm."""
         self._bool.data = True
         self.collision.publish(self._bool)
         self.fail_safe_sent += 1
+        self.refresh()
+        if self._stamped_wanted:
+            self._status.level = DiagnosticStatus.STALE
+            self._status.message = FAIL_SAFE_NO_SAMPLE
+            header = self._stamped.header
+            header.stamp, header.frame_id = self._clock.now().to_msg(), ''
+            self.stamped.publish(self._stamped)
 
 
 class SampleProcessor:
@@ -160,6 +235,7 @@ class SampleProcessor:
         """
         self.largest_batch = max(self.largest_batch, len(batch))
         start = time.perf_counter()
+        self.outputs.refresh()
         run: Run = []
         for item, item_info in batch:
             self.health.received += 1
@@ -236,8 +312,8 @@ class SampleProcessor:
             else:
                 self._internal_error('a joint_states message', err)
             return False
-        self.outputs.publish(msg, result.collision or fail_safe, result.norm, result.tau_n,
-                             result.tau_ext)
+        self.outputs.publish(msg, result.collision, result.norm, result.tau_n, result.tau_ext,
+                             fail_safe)
         self.last_result = result
         return True
 
@@ -249,8 +325,8 @@ class SampleProcessor:
         except Exception:  # the caller retries one sample at a time
             return False
         for k, (msg, _, _) in enumerate(run):
-            self.outputs.publish(msg, bool(batch.collision[k]) or fail_safe,
-                                 float(batch.norm[k]), batch.tau_n[k], batch.tau_ext[k])
+            self.outputs.publish(msg, bool(batch.collision[k]), float(batch.norm[k]),
+                                 batch.tau_n[k], batch.tau_ext[k], fail_safe)
         last = len(run) - 1
         self.last_result = StepResult(
             tau_ext=batch.tau_ext[last], tau_n=batch.tau_n[last], norm=float(batch.norm[last]),
