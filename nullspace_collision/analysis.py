@@ -51,7 +51,10 @@ __all__ = [
     'CollisionOutcome',
     'Event',
     'GroundTruth',
+    'ManipulationPhase',
     'Recording',
+    'align_stamped',
+    'align_unstamped',
     'analyze',
     'read_recording',
     'run_engine',
@@ -199,6 +202,46 @@ def _first_at_or_after(times: IntArray, at: IntArray) -> IntArray:
     return np.asarray(np.clip(index, 0, max(times.size - 1, 0)), dtype=np.int64)
 
 
+def align_stamped(stamps: IntArray, truth_stamps: IntArray, values: Any) -> FloatArray:
+    """Return, per sample, the value of the last message stamped at or before it.
+
+    The rule for stamped ground truth (the wrenches carry their sample's stamp); a sample
+    before the first message gets zeros.
+
+    Args:
+        stamps: the samples' ``header.stamp`` [ns], (T,).
+        truth_stamps: the messages' ``header.stamp`` [ns], (N,), in any order.
+        values: the messages' values, (N, k).
+
+    Returns:
+        (T, k) values.
+    """
+    data = np.asarray(values, dtype=np.float64)
+    order = np.argsort(truth_stamps, kind='stable')
+    index = np.searchsorted(np.asarray(truth_stamps)[order], stamps, side='right') - 1
+    out = np.zeros((np.size(stamps), *data.shape[1:]))
+    known = index >= 0
+    out[known] = data[order][index[known]]
+    return out
+
+
+def align_unstamped(log_times: IntArray, truth_log_times: IntArray, values: Any) -> Any:
+    """Return, per sample, the value of the first message logged at or after it.
+
+    The rule for ground truth without a header (Bool, Int32): the mock publishes it right
+    after the joint states of the same sample, so it is received (logged) after them.
+
+    Args:
+        log_times: the samples' receive (log) times [ns], (T,).
+        truth_log_times: the messages' receive times [ns], (N,), sorted, N >= 1.
+        values: the messages' values, (N,).
+
+    Returns:
+        (T,) values, of the type of ``values``.
+    """
+    return np.asarray(values)[_first_at_or_after(np.asarray(truth_log_times), log_times)]
+
+
 def _wrench_stamped(bag: Any, topic: str) -> tuple[IntArray, FloatArray]:
     """Return ``header.stamp`` [ns] (N,) and the wrench (N, 6) of a WrenchStamped topic.
 
@@ -246,19 +289,13 @@ def _read_truth(bag: Any, stamps: IntArray, log_times: IntArray,
             continue
         if key.endswith('wrench'):
             truth_stamps, wrench = _wrench_stamped(bag, name)
-            order = np.argsort(truth_stamps, kind='stable')
-            sorted_stamps = truth_stamps[order]
-            index = np.searchsorted(sorted_stamps, stamps, side='right') - 1
-            out = np.zeros((stamps.size, 6))
-            known = index >= 0
-            out[known] = wrench[order][index[known]]
-            values[key] = out
+            values[key] = align_stamped(stamps, truth_stamps, wrench)
         else:
             arrays = read_topic_arrays(bag, name)
-            index = _first_at_or_after(arrays.log_time_ns, log_times)
             data = np.asarray(arrays.values)
-            values[key] = (data.astype(bool) if key == 'collision' else
-                           data.astype(np.int64))[index]
+            values[key] = align_unstamped(log_times, arrays.log_time_ns,
+                                          data.astype(bool) if key == 'collision' else
+                                          data.astype(np.int64))
     return GroundTruth(topics=topics, **values)
 
 
@@ -438,6 +475,29 @@ class CollisionOutcome:
 
 
 @dataclass(frozen=True)
+class ManipulationPhase:
+    """A run of samples where the tool's force acts and no collision force does (ground truth).
+
+    Attributes:
+        start, stop: sample indices, ``[start, stop)``.
+        start_s, end_s: times of its first and last sample [s].
+        command: the command number at its start (None without that topic).
+        peak_force: largest manipulation force [N].
+        peak_norm: largest ``||tau_n||`` during it [N·m].
+        flagged_samples: samples the detector flagged during it (each a false alarm's).
+    """
+
+    start: int
+    stop: int
+    start_s: float
+    end_s: float
+    command: int | None
+    peak_force: float
+    peak_norm: float
+    flagged_samples: int
+
+
+@dataclass(frozen=True)
 class Analysis:
     """The findings over a recording (see the module docstring).
 
@@ -464,6 +524,7 @@ class Analysis:
             :class:`~nullspace_collision.calibration.Calibration`), or None.
         degraded_samples: samples whose threshold the conditioning guard raised.
         ground_truth: whether the bag had the collision ground truth.
+        manipulations: the manipulation phases (empty without the manipulation wrench).
     """
 
     samples: int
@@ -485,6 +546,7 @@ class Analysis:
     suggested: Any
     degraded_samples: int
     ground_truth: bool
+    manipulations: tuple[ManipulationPhase, ...] = ()
 
 
 def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int = 1,
@@ -493,7 +555,9 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
 
     Args:
         recording: the recording the result is of.
-        result: :func:`run_engine`'s result (same length).
+        result: :func:`run_engine`'s result (same length), or the live detector's outputs
+            over the same samples; a gain that is not finite (not known) is left out of the
+            suggested threshold's ``max_gain``.
         debounce_samples: the detector's debounce; a detection up to ``debounce - 1``
             samples after a collision's last sample still counts for it.
         factor: the paper's safety factor of the suggested threshold.
@@ -504,25 +568,41 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
     Raises:
         InvalidValue: the result does not match the recording.
     """
-    from .calibration import calibration_from_norms
-
     total = len(recording)
     if len(result) != total:
         raise InvalidValue('result', f'{len(result)} samples',
                            f'the {total} samples of the recording')
     t = recording.t
     truth = recording.truth
-    command = truth.command
     flagged = np.asarray(result.collision, dtype=bool)
     norm = np.asarray(result.norm, dtype=float)
     grace = max(int(debounce_samples) - 1, 0)
-    manipulation = truth.manipulation
     truth_runs = true_runs(truth.collision) if truth.collision is not None else np.zeros(
         (0, 2), dtype=np.int64)
     near_collision = np.zeros(total, dtype=bool)
     for a, b in truth_runs:
         near_collision[a:min(b + grace, total)] = True
+    events = _events(recording, result, flagged, near_collision)
+    outcomes = _outcomes(recording, truth_runs, flagged, norm, events, grace)
+    free = _collision_free(recording, result, flagged, factor)
+    top = int(np.argmax(norm))
+    return Analysis(
+        samples=total, duration_s=recording.duration, rate_hz=recording.rate_hz,
+        joint_names=recording.joint_names, velocity_source=recording.velocity_source,
+        max_norm=float(norm[top]), max_norm_s=float(t[top]), **free,
+        events=tuple(events), collisions=tuple(outcomes),
+        missed=tuple(i for i, o in enumerate(outcomes) if not o.detected),
+        false_alarms=tuple(i for i, e in enumerate(events) if e.collision is False),
+        degraded_samples=int(np.count_nonzero(result.degraded)),
+        ground_truth=truth.collision is not None,
+        manipulations=_manipulations(recording, flagged, norm))
 
+
+def _events(recording: Recording, result: BatchResult, flagged: BoolArray,
+            near_collision: BoolArray) -> list[Event]:
+    """Return the runs of flagged samples as :class:`Event` (time order)."""
+    t, truth, norm = recording.t, recording.truth, np.asarray(result.norm, dtype=float)
+    command, manipulation = truth.command, truth.manipulation
     events = []
     for a, b in true_runs(flagged):
         k = int(a + np.argmax(norm[a:b]))
@@ -535,12 +615,17 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
             command=None if command is None else int(command[k]),
             collision=None if truth.collision is None else bool(near_collision[a:b].any()),
             manipulation=None if manipulation is None else bool(manipulation[a:b].any())))
+    return events
 
-    force = truth.collision_force
+
+def _outcomes(recording: Recording, truth_runs: IntArray, flagged: BoolArray,
+              norm: FloatArray, events: Sequence[Event], grace: int) -> list[CollisionOutcome]:
+    """Return what the detector did about each ground-truth collision run."""
+    t, truth, total = recording.t, recording.truth, len(recording)
+    force, command = truth.collision_force, truth.command
     outcomes = []
     for a, b in truth_runs:
-        end = min(b + grace, total)
-        hits = np.flatnonzero(flagged[a:end])
+        hits = np.flatnonzero(flagged[a:min(b + grace, total)])
         first: int | None = int(a + hits[0]) if hits.size else None
         event = None
         if first is not None:
@@ -556,33 +641,49 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
                 (recording.stamp_ns[first] - recording.stamp_ns[a]) * 1e-6),
             force_at_detection=None if first is None or force is None else float(force[first]),
             event=event))
+    return outcomes
 
+
+def _collision_free(recording: Recording, result: BatchResult, flagged: BoolArray,
+                    factor: float) -> dict[str, Any]:
+    """Return the :class:`Analysis` fields of the collision-free samples (``free_*``...)."""
+    from .calibration import calibration_from_norms
+
+    t, truth, total = recording.t, recording.truth, len(recording)
+    norm = np.asarray(result.norm, dtype=float)
     if truth.collision is not None:
-        free = ~truth.collision
-        basis = 'ground truth'
+        free, basis = ~truth.collision, 'ground truth'
     else:
-        free = ~flagged
-        basis = 'outside detection events'
-    free_count = int(np.count_nonzero(free))
-    suggested = None
-    free_max = free_s = None
-    free_command = None
-    if free_count:
+        free, basis = ~flagged, 'outside detection events'
+    found: dict[str, Any] = {'free_basis': basis, 'free_samples': int(np.count_nonzero(free)),
+                             'free_max_norm': None, 'free_max_s': None,
+                             'free_max_command': None, 'suggested': None}
+    if found['free_samples']:
         index = np.flatnonzero(free)
         k = int(index[np.argmax(norm[index])])
-        free_max, free_s = float(norm[k]), float(t[k])
-        free_command = None if command is None else int(command[k])
-        suggested = calibration_from_norms(t[index], norm[index], factor=factor,
-                                           gain=result.gain[index],
-                                           excluded=total - free_count)
-    top = int(np.argmax(norm))
-    return Analysis(
-        samples=total, duration_s=recording.duration, rate_hz=recording.rate_hz,
-        joint_names=recording.joint_names, velocity_source=recording.velocity_source,
-        max_norm=float(norm[top]), max_norm_s=float(t[top]), free_basis=basis,
-        free_samples=free_count, free_max_norm=free_max, free_max_s=free_s,
-        free_max_command=free_command, events=tuple(events), collisions=tuple(outcomes),
-        missed=tuple(i for i, o in enumerate(outcomes) if not o.detected),
-        false_alarms=tuple(i for i, e in enumerate(events) if e.collision is False),
-        suggested=suggested, degraded_samples=int(np.count_nonzero(result.degraded)),
-        ground_truth=truth.collision is not None)
+        gain = np.asarray(result.gain, dtype=float)[index]
+        found.update(
+            free_max_norm=float(norm[k]), free_max_s=float(t[k]),
+            free_max_command=None if truth.command is None else int(truth.command[k]),
+            suggested=calibration_from_norms(
+                t[index], norm[index], factor=factor,
+                gain=gain if np.all(np.isfinite(gain)) else None,
+                excluded=total - found['free_samples']))
+    return found
+
+
+def _manipulations(recording: Recording, flagged: BoolArray,
+                   norm: FloatArray) -> tuple[ManipulationPhase, ...]:
+    """Return the manipulation phases (tool force, no collision force) and the flags in them."""
+    t, truth = recording.t, recording.truth
+    force = truth.manipulation_force
+    if force is None:
+        return ()
+    acting = force > FORCE_EPSILON
+    if truth.collision is not None:
+        acting &= ~truth.collision
+    return tuple(ManipulationPhase(
+        start=int(a), stop=int(b), start_s=float(t[a]), end_s=float(t[b - 1]),
+        command=None if truth.command is None else int(truth.command[a]),
+        peak_force=float(force[a:b].max()), peak_norm=float(norm[a:b].max()),
+        flagged_samples=int(np.count_nonzero(flagged[a:b]))) for a, b in true_runs(acting))

@@ -277,6 +277,9 @@ def test_findings_on_a_known_timeline() -> None:
     assert found.free_max_s == pytest.approx(0.71)
     assert found.suggested.paper_threshold == pytest.approx(1.2 * 2.6)
     assert found.max_norm == 4.0 and found.samples == count
+    press, = found.manipulations
+    assert (press.start, press.stop, press.command, press.flagged_samples) == (40, 50, 5, 2)
+    assert press.peak_force == 7.0 and press.peak_norm == 2.4
 
 
 def test_debounce_grace_counts_a_late_detection() -> None:

@@ -44,6 +44,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from .. import report
 from ..analysis import Analysis, Recording, analyze, read_recording, run_engine
 from ..config import (
     build_model,
@@ -65,8 +66,6 @@ __all__ = [
 
 #: Plots draw at most this many points per line (a max envelope keeps every peak).
 PLOT_POINTS = 20_000
-#: Rows of the event and collision tables in the text report (``--json`` has them all).
-TEXT_ROWS = 25
 
 
 # -- progress ----------------------------------------------------------------------------------
@@ -127,179 +126,18 @@ def analyze_bag(bag: str | Path, setup: DetectorSetup, *, topic: str | None = No
     return recording, result, found
 
 
-def _r(value: float | None, digits: int = 4) -> float | None:
-    return None if value is None else round(float(value), digits)
-
-
 def summarize(bag: str | Path, recording: Recording, found: Analysis,
               setup: DetectorSetup) -> dict[str, Any]:
-    """Return the analysis as plain JSON-ready values (what ``--json`` prints)."""
-    cfg = setup.config
-    names = list(found.joint_names)
-    events = []
-    for k, e in enumerate(found.events):
-        events.append({
-            'index': k + 1, 'start_s': _r(e.start_s), 'end_s': _r(e.end_s),
-            'samples': e.samples, 'peak_s': _r(e.peak_s), 'peak_norm_nm': _r(e.peak_norm),
-            'threshold_nm': _r(e.threshold), 'command': e.command,
-            'ground_truth': (None if e.collision is None else
-                             'collision' if e.collision else
-                             'manipulation' if e.manipulation else 'none'),
-            'tau_n_nm': dict(zip(names, (_r(v, 3) for v in e.tau_n), strict=True)),
-            'tau_ext_nm': dict(zip(names, (_r(v, 3) for v in e.tau_ext), strict=True)),
-        })
-    collisions = [{
-        'index': k + 1, 'start_s': _r(c.start_s), 'end_s': _r(c.end_s),
-        'samples': c.stop - c.start, 'command': c.command, 'peak_force_n': _r(c.peak_force, 2),
-        'peak_norm_nm': _r(c.peak_norm), 'detected': c.detected, 'delay_ms': _r(c.delay_ms, 3),
-        'delay_samples': c.delay_samples, 'force_at_detection_n': _r(c.force_at_detection, 2),
-        'event': None if c.event is None else c.event + 1,
-    } for k, c in enumerate(found.collisions)]
-    suggested = None
-    cal = found.suggested
-    if cal is not None:
-        suggested = {'rule': f'{cal.factor:g} x max ||tau_n|| over the collision-free samples',
-                     'threshold_nm': _r(cal.paper_threshold), 'max_norm_nm': _r(cal.max_norm),
-                     'quantile_threshold_nm': _r(cal.quantile_threshold),
-                     'quantile': cal.quantile, 'samples': cal.samples,
-                     'max_gain': _r(cal.max_gain, 3)}
-    false_alarms = [found.events[i] for i in found.false_alarms]
-    gravity: str = cfg.gravity_compensation
-    if gravity == 'identified':
-        gravity += f' ({Path(cfg.gravity_parameters).name})'
-    return {
-        'bag': str(bag),
-        'topic': recording.topic,
-        'samples': found.samples,
-        'duration_s': _r(found.duration_s, 3),
-        'rate_hz': _r(found.rate_hz, 3),
-        'joints': names,
-        'velocity': found.velocity_source,
-        'ground_truth_topics': dict(recording.truth.topics),
-        'detector': {
-            'source': setup.source, 'threshold_nm': _r(cfg.threshold),
-            'threshold_from': setup.threshold_note, 'debounce_samples': cfg.debounce_samples,
-            'latch': cfg.latch, 'gain_limit': cfg.gain_limit, 'gravity': gravity,
-            'effort_unit': cfg.effort_unit,
-            'task_directions': [list(row) for row in np.reshape(cfg.task_directions,
-                                                                (-1, 6)).tolist()],
-            'task_frame': cfg.task_frame,
-        },
-        'max_norm_nm': _r(found.max_norm), 'max_norm_s': _r(found.max_norm_s),
-        'collision_free': {'basis': found.free_basis, 'samples': found.free_samples,
-                           'max_norm_nm': _r(found.free_max_norm),
-                           'max_norm_s': _r(found.free_max_s),
-                           'command': found.free_max_command},
-        'degraded_samples': found.degraded_samples,
-        'events': events,
-        'ground_truth': found.ground_truth,
-        'collisions': collisions if found.ground_truth else None,
-        'detected': sum(c.detected for c in found.collisions) if found.ground_truth else None,
-        'delay_ms': _delay_stats(found),
-        'missed': len(found.missed) if found.ground_truth else None,
-        'false_alarms': ({'count': len(false_alarms),
-                          'during_manipulation': sum(bool(e.manipulation)
-                                                     for e in false_alarms),
-                          'events': [i + 1 for i in found.false_alarms]}
-                         if found.ground_truth else None),
-        'suggested_threshold': suggested,
-    }
+    """Return the analysis as plain JSON-ready values (what ``--json`` prints).
 
-
-def _delay_stats(found: Analysis) -> dict[str, Any] | None:
-    """Return min, median and max of the detection delays [ms], or None if none detected."""
-    delays = [c.delay_ms for c in found.collisions if c.delay_ms is not None]
-    if not delays:
-        return None
-    return {'detected': len(delays), 'min': _r(min(delays), 3),
-            'median': _r(float(np.median(delays)), 3), 'max': _r(max(delays), 3)}
-
-
-def _fmt(value: float | None, spec: str = '.2f', none: str = '-') -> str:
-    return none if value is None else format(value, spec)
+    ``bag`` and then :func:`nullspace_collision.report.summarize`'s values.
+    """
+    return {'bag': str(bag), **report.summarize(recording, found, setup)}
 
 
 def format_summary(summary: dict[str, Any]) -> str:
     """Return the human-readable report of :func:`summarize`'s dictionary."""
-    det = summary['detector']
-    joints = summary['joints']
-    free = summary['collision_free']
-    directions = ', '.join('[' + ' '.join(f'{v:g}' for v in row) + ']'
-                           for row in det['task_directions']) or 'full task space'
-    lines = [
-        f"analyze {summary['bag']}",
-        f"recording   {summary['samples']} joint states on {summary['topic']}, "
-        f"{summary['duration_s']:.2f} s at {summary['rate_hz']:g} Hz; joints "
-        f"{', '.join(joints)}; velocity from the {summary['velocity']}".replace(
-            'from the estimated', 'estimated from positions'),
-        f"detector    threshold {det['threshold_nm']:.3f} N·m ({det['threshold_from']}); "
-        f"debounce {det['debounce_samples']}, latch {'on' if det['latch'] else 'off'}; gravity "
-        f"{det['gravity']}; task directions {directions} ({det['task_frame']} frame)",
-        f"            from {det['source']}",
-        f"||tau_n||   max {summary['max_norm_nm']:.3f} N·m at {summary['max_norm_s']:.2f} s; "
-        f"collision-free ({free['basis']}, {free['samples']} samples): max "
-        f"{_fmt(free['max_norm_nm'], '.3f')} N·m at {_fmt(free['max_norm_s'])} s"
-        + (f" (command No.{free['command']})" if free['command'] is not None else ''),
-    ]
-    if summary['degraded_samples']:
-        lines.append(f"            {summary['degraded_samples']} samples near a singularity "
-                     f"(threshold raised by the conditioning guard)")
-    events = summary['events']
-    lines.append(f'events      {len(events)} detection event(s)')
-    if events:
-        short = [f'{n[:1]}{n[-1]}' if n.startswith('joint') else n[:6] for n in joints]
-        lines.append('     #  start [s]    end [s]  samples  peak [N·m]  at [s]   cmd  truth'
-                     '         tau_n at peak [N·m]: ' + ' '.join(f'{s:>6s}' for s in short))
-        for e in events[:TEXT_ROWS]:
-            cmd = '-' if e['command'] is None else str(e['command'])
-            lines.append(
-                f"  {e['index']:4d}  {e['start_s']:9.2f}  {e['end_s']:9.2f}  {e['samples']:7d}"
-                f"  {e['peak_norm_nm']:10.3f}  {e['peak_s']:6.2f}  {cmd:>4s}  "
-                f"{(e['ground_truth'] or '-'):12s}  {'':21s}"
-                + ' '.join(f'{v:+6.2f}' for v in e['tau_n_nm'].values()))
-        if len(events) > TEXT_ROWS:
-            lines.append(f'  ... and {len(events) - TEXT_ROWS} more (every event is in --json)')
-    if summary['ground_truth']:
-        collisions = summary['collisions']
-        lines.append(f"collisions  {len(collisions)} in the ground truth: "
-                     f"{summary['detected']} detected, {summary['missed']} missed")
-        if collisions:
-            lines.append('     #  start [s]    end [s]  peak force [N]  peak ||tau_n|| [N·m]  '
-                         'delay [ms]  [samples]  force at detection [N]')
-            for c in collisions[:TEXT_ROWS]:
-                delay = ('missed' if not c['detected'] else f"{c['delay_ms']:.1f}")
-                samples = '-' if c['delay_samples'] is None else str(c['delay_samples'])
-                lines.append(
-                    f"  {c['index']:4d}  {c['start_s']:9.2f}  {c['end_s']:9.2f}  "
-                    f"{_fmt(c['peak_force_n'], '14.1f', '             -')}  "
-                    f"{c['peak_norm_nm']:20.3f}  {delay:>10s}  {samples:>9s}  "
-                    f"{_fmt(c['force_at_detection_n'], '22.1f', '                     -')}")
-            if len(collisions) > TEXT_ROWS:
-                lines.append(f'  ... and {len(collisions) - TEXT_ROWS} more (every collision is '
-                             f'in --json)')
-        stats = summary['delay_ms']
-        if stats is not None:
-            lines.append(f"            delay over the {stats['detected']} detected: min "
-                         f"{stats['min']:.1f} ms, median {stats['median']:.1f} ms, max "
-                         f"{stats['max']:.1f} ms")
-        fa = summary['false_alarms']
-        listed = ', '.join(map(str, fa['events'][:TEXT_ROWS]))
-        if len(fa['events']) > TEXT_ROWS:
-            listed += ', ...'
-        lines.append(f"false alarms {fa['count']} ({fa['during_manipulation']} during "
-                     f"manipulation)" + (f': events {listed}' if fa['events'] else ''))
-    else:
-        lines.append('collisions  no ground truth in the bag: delays, misses and false alarms '
-                     'cannot be judged')
-    sug = summary['suggested_threshold']
-    if sug is not None:
-        lines.append(f"suggested   threshold {sug['threshold_nm']:.3f} N·m = "
-                     f"{PAPER_SAFETY_FACTOR:g} x max ||tau_n|| {sug['max_norm_nm']:.3f} N·m "
-                     f"over {sug['samples']} collision-free samples (quantile rule: "
-                     f"{sug['quantile_threshold_nm']:.3f} N·m)")
-    if 'plot' in summary:
-        lines.append(f"plot        {summary['plot']}")
-    return '\n'.join(lines)
+    return '\n'.join([f"analyze {summary['bag']}", *report.format_findings(summary)])
 
 
 # -- the figure --------------------------------------------------------------------------------
@@ -323,6 +161,33 @@ def _shade(ax: Any, t: np.ndarray, mask: np.ndarray | None, color: str, label: s
         end = max(t[b] if b < t.size else t[-1], t[a] + least)
         ax.axvspan(t[a], end, color=color, alpha=0.22, lw=0, label=label if first else None)
         first = False
+
+
+def _draw_commands(cx: Any, t: np.ndarray, command: np.ndarray) -> None:
+    """Draw the command numbers as steps on the second axis ``cx``, in its upper half."""
+    tc, cmd = t, command
+    if t.size > PLOT_POINTS:
+        step = math.ceil(t.size / PLOT_POINTS)
+        tc, cmd = t[::step], command[::step]
+    cx.step(tc, cmd, where='post', color='tab:green', lw=1.0, alpha=0.8)
+    numbers = np.unique(command)
+    if numbers.size <= 12:
+        cx.set_yticks(numbers)
+    # Commands in the upper half, clear of the threshold line near the bottom.
+    low, high = float(numbers.min()), float(numbers.max())
+    cx.set_ylim(low - 0.5 - 1.2 * max(high - low, 1.0), high + 0.6)
+    cx.set_ylabel('command No.', color='tab:green')
+    cx.tick_params(axis='y', colors='tab:green')
+
+
+def _title(recording: Recording, found: Analysis) -> str:
+    """Return the default figure title: the bag's name and the findings."""
+    parts = [f'{len(found.events)} event(s)']
+    if found.ground_truth:
+        detected = sum(c.detected for c in found.collisions)
+        parts += [f'{detected}/{len(found.collisions)} collisions detected',
+                  f'{len(found.false_alarms)} false alarm(s)']
+    return f'analyze {Path(recording.path).name}: ' + ', '.join(parts)
 
 
 def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
@@ -369,20 +234,7 @@ def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
     ax.set_ylim(0.0, top)
     ax.set_ylabel(r'$\|\tau_n\|$ [N·m]')
     if truth.command is not None:
-        cx = ax.twinx()
-        tc, cmd = t, truth.command
-        if t.size > PLOT_POINTS:
-            step = math.ceil(t.size / PLOT_POINTS)
-            tc, cmd = t[::step], truth.command[::step]
-        cx.step(tc, cmd, where='post', color='tab:green', lw=1.0, alpha=0.8)
-        numbers = np.unique(truth.command)
-        if numbers.size <= 12:
-            cx.set_yticks(numbers)
-        # Commands in the upper half, clear of the threshold line near the bottom.
-        low, high = float(numbers.min()), float(numbers.max())
-        cx.set_ylim(low - 0.5 - 1.2 * max(high - low, 1.0), high + 0.6)
-        cx.set_ylabel('command No.', color='tab:green')
-        cx.tick_params(axis='y', colors='tab:green')
+        _draw_commands(ax.twinx(), t, truth.command)
     ax.legend(loc='lower center', bbox_to_anchor=(0.5, 1.0), fontsize=9, ncol=5,
               frameon=False)
     tj, torque = _envelope(t, np.abs(np.asarray(result.tau_ext)), PLOT_POINTS)
@@ -395,14 +247,7 @@ def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
     for axis in (ax, bx):
         axis.grid(True, lw=0.4, alpha=0.6)
         axis.set_xlim(float(t[0]), float(t[-1]))
-    if not title:
-        parts = [f'{len(found.events)} event(s)']
-        if found.ground_truth:
-            detected = sum(c.detected for c in found.collisions)
-            parts += [f'{detected}/{len(found.collisions)} collisions detected',
-                      f'{len(found.false_alarms)} false alarm(s)']
-        title = f'analyze {Path(recording.path).name}: ' + ', '.join(parts)
-    fig.suptitle(title)
+    fig.suptitle(title or _title(recording, found))
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
