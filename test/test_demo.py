@@ -3,7 +3,8 @@
 
 The demo runs as ``nullspace-collision demo`` in a subprocess: it starts the mock and the
 detector as processes of their own on a ROS domain it picks (loopback only), with the
-shipped parameters, and the test reads its JSON summary.
+shipped parameters, and the test reads its JSON summary. Its summary of joined samples is
+tested on samples built here: the same analysis as ``analyze``.
 """
 
 from __future__ import annotations
@@ -19,9 +20,10 @@ import time
 
 import pytest
 
-from nullspace_collision.commands.demo import DemoRow, summarize
+from nullspace_collision.commands.demo import format_summary, summarize
 from nullspace_collision.config import load_detector_config
 from nullspace_collision.detector_setup import detector_setup
+from nullspace_collision.live_recording import LiveSample
 from nullspace_collision.sim import Simulator
 
 BIN = Path(sys.executable).parent
@@ -60,9 +62,10 @@ def test_demo_flags_every_collision_and_no_manipulation():
     assert summary['scenario'] == 'paper_u_cycle' and not summary['interrupted']
     assert summary['samples_expected'] == round(DURATION * 100)
     assert summary['samples'] >= 0.98 * summary['samples_expected']
-    assert summary['collisions_applied'] >= 1
-    assert summary['collisions_detected'] == summary['collisions_applied']
-    for collision in summary['collisions']:
+    collisions = summary['collisions']
+    assert len(collisions) >= 1
+    assert summary['detected'] == len(collisions) and summary['missed'] == 0
+    for collision in collisions:
         assert collision['command'] in (1, 2)
         assert collision['delay_ms'] is not None and collision['delay_ms'] >= 0.0
         assert collision['delay_samples'] == round(collision['delay_ms'] / 10.0)
@@ -71,8 +74,9 @@ def test_demo_flags_every_collision_and_no_manipulation():
         assert manipulation['command'] in (5, 6)
         assert manipulation['flagged_samples'] == 0
         assert manipulation['peak_force_n'] > 30.0
-    assert summary['false_alarms'] == 0, summary['false_alarm_events']
-    assert summary['max_norm_collision_free'] < summary['threshold']
+    assert summary['false_alarms']['count'] == 0, summary['events']
+    assert summary['collision_free']['max_norm_nm'] < summary['detector']['threshold_nm']
+    assert summary['samples_unmatched'] >= 0 and summary['fail_safe_samples'] == 0
     assert summary['processing_p50_us'] is not None and summary['processing_p50_us'] > 0
     assert 1 <= summary['domain_id'] <= 100
     # Live lines went to stderr, and both children are gone.
@@ -110,38 +114,55 @@ def test_demo_stops_its_children_on_ctrl_c():
     assert len(pids) == 2 and not any(alive(p) for p in pids)
 
 
-def rows(truth, flags, manipulation=None, norms=None):
-    """Return DemoRows 10 ms apart; flagged samples have ||tau_n|| 3 (threshold 2), others 1."""
+def samples(truth, flags, manipulation=None, stale=()):
+    """Return LiveSamples 10 ms apart; flagged samples have ||tau_n|| 3, others 1.
+
+    Indices in ``stale`` are decisions the detector's fail-safe took (a collision flag).
+    """
     manipulation = manipulation or [0.0] * len(truth)
-    norms = norms or [3.0 if f else 1.0 for f in flags]
-    return [DemoRow(stamp_ns=1_000_000_000 + k * PERIOD_NS, command=1, norm=n,
-                    collision=bool(f), truth_collision=bool(t),
-                    collision_force=5.0 if t else 0.0, manipulation_force=m)
-            for k, (t, f, m, n) in enumerate(zip(truth, flags, manipulation, norms,
-                                                 strict=True))]
+    out = []
+    for k, (t, f, m) in enumerate(zip(truth, flags, manipulation, strict=True)):
+        norm = 3.0 if f else 1.0
+        out.append(LiveSample(
+            stamp_ns=1_000_000_000 + k * PERIOD_NS, received_ns=k * PERIOD_NS,
+            q=(0.0,) * 6, dq=(0.0,) * 6, effort=(0.0,) * 6, decision=bool(f) or k in stale,
+            fail_safe=k in stale, tau_n=(norm,) + (0.0,) * 5, tau_ext=(norm,) + (0.0,) * 5,
+            collision_wrench=(5.0 if t else 0.0,) + (0.0,) * 5,
+            manipulation_wrench=(0.0, 0.0, m, 0.0, 0.0, 0.0), command=1 + k // 10))
+    return out
+
+
+def summary_of(live, debounce=1, **kwargs):
+    """Return the demo's summary of ``live`` with threshold 2 and ``debounce``."""
+    setup = detector_setup(threshold=2.0)
+    setup = type(setup)(setup.config.with_changes({'debounce_samples': debounce}),
+                        setup.source, setup.threshold_note)
+    return summarize(live, setup, expected=len(live), **kwargs)
 
 
 def test_summary_counts_detections_delays_and_false_alarms():
     """A late flag is a detection with its delay; a flag away from collisions is a false alarm."""
     truth = [0] * 5 + [1] * 10 + [0] * 10 + [1] * 5 + [0] * 10
     flags = [0] * 8 + [1] * 9 + [0] * 15 + [1, 1] + [0] * 6
-    summary = summarize(rows(truth, flags), rate_hz=100.0, threshold=2.0)
-    assert summary['collisions_applied'] == 2 and summary['collisions_detected'] == 1
+    summary = summary_of(samples(truth, flags))
     first, second = summary['collisions']
+    assert summary['detected'] == 1 and summary['missed'] == 1
     assert first['detected'] and first['delay_samples'] == 3 and first['delay_ms'] == 30.0
     assert not second['detected'] and second['delay_ms'] is None
-    assert summary['false_alarms'] == 1 and summary['false_alarm_samples'] == 2
+    assert summary['false_alarms']['count'] == 1
+    alarm = summary['events'][summary['false_alarms']['events'][0] - 1]
+    assert alarm['samples'] == 2 and alarm['ground_truth'] == 'none'
 
 
 def test_summary_allows_a_debounced_flag_just_after_the_collision():
-    """With debounce d, a flag up to d samples after a collision ends is its detection."""
+    """With debounce d, a flag up to d - 1 samples after a collision ends is its detection."""
     truth = [0] * 3 + [1] * 4 + [0] * 10
-    flags = [0] * 9 + [1] + [0] * 7
-    strict = summarize(rows(truth, flags), rate_hz=100.0, threshold=2.0)
-    lenient = summarize(rows(truth, flags), rate_hz=100.0, threshold=2.0, debounce_samples=3)
-    assert strict['collisions_detected'] == 0 and strict['false_alarms'] == 1
-    assert lenient['collisions_detected'] == 1 and lenient['false_alarms'] == 0
-    assert lenient['collisions'][0]['delay_samples'] == 6
+    flags = [0] * 8 + [1] + [0] * 8
+    strict = summary_of(samples(truth, flags))
+    lenient = summary_of(samples(truth, flags), debounce=3)
+    assert strict['detected'] == 0 and strict['false_alarms']['count'] == 1
+    assert lenient['detected'] == 1 and lenient['false_alarms']['count'] == 0
+    assert lenient['collisions'][0]['delay_samples'] == 5
 
 
 def test_summary_reports_flags_in_manipulation_phases():
@@ -149,22 +170,29 @@ def test_summary_reports_flags_in_manipulation_phases():
     truth = [0] * 12
     manip = [0.0] * 3 + [20.0] * 6 + [0.0] * 3
     flags = [0] * 5 + [1] * 2 + [0] * 5
-    summary = summarize(rows(truth, flags, manip), rate_hz=100.0, threshold=2.0)
+    summary = summary_of(samples(truth, flags, manip))
     assert [m['flagged_samples'] for m in summary['manipulations']] == [2]
     assert summary['manipulations'][0]['peak_force_n'] == 20.0
-    assert summary['false_alarms'] == 1
+    assert summary['false_alarms'] == {'count': 1, 'during_manipulation': 1, 'events': [1]}
 
 
 def test_summary_tells_fail_safe_flags_from_detections():
-    """A flag with ||tau_n|| below the threshold is fail-safe, unless a latch holds it."""
+    """A flag the detector's fail-safe raised is counted apart, not a detection or false alarm."""
     truth = [0] * 10
-    flags = [0, 0, 1, 1, 0, 0, 0, 0, 0, 0]
-    norms = [1.0, 1.0, 1.5, 0.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
-    summary = summarize(rows(truth, flags, norms=norms), rate_hz=100.0, threshold=2.0)
-    assert summary['fail_safe_samples'] == 2 and summary['false_alarms'] == 0
-    latched = summarize(rows(truth, flags, norms=norms), rate_hz=100.0, threshold=2.0,
-                        latch=True)
-    assert latched['fail_safe_samples'] == 0 and latched['false_alarms'] == 1
+    flags = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0]
+    summary = summary_of(samples(truth, flags, stale=(2, 3)), fail_safe_alarms=4)
+    assert summary['fail_safe_samples'] == 2 and summary['fail_safe_alarms'] == 4
+    assert summary['false_alarms']['count'] == 1 and summary['events'][0]['start_s'] == 0.06
+    text = format_summary(summary)
+    assert '2 sample(s) flagged and 4 message(s) between samples' in text
+    assert 'false alarms 1' in text
+
+
+def test_an_empty_run_has_a_summary():
+    """No sample received (interrupted at once): a summary saying so, no analysis."""
+    summary = summary_of([], interrupted=True)
+    assert summary['samples'] == 0 and summary['interrupted']
+    assert 'samples     0 of 0 sent' in format_summary(summary)
 
 
 def test_the_automatic_threshold_is_the_paper_rule_on_a_collision_free_run():

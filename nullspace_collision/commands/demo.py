@@ -18,18 +18,20 @@ with DDS on loopback
   compensation and a threshold calibrated on a collision-free simulated run; see
   :func:`~nullspace_collision.detector_setup.detector_setup`).
 
-The demo itself subscribes to the detector's outputs and the mock's ground truth, prints one
-line per change of state (time, command No., ``||tau_n||``, threshold, COLLISION/ok, ground
-truth) and at the end a summary: collisions applied and detected, false alarms, the detection
-delay of each collision (ms and samples), the flags raised in manipulation phases, and the
-detector's own processing time from its diagnostics. ``--json`` prints the summary as one
-JSON object on stdout (the live lines then go to stderr).
-
-The detector's decision (``~/collision``, std_msgs/Bool) and the mock's command number carry
-no stamp; each is paired with the stamped message its publisher sent right after it
-(``~/null_space_torque``, the ground-truth wrenches) by DDS source timestamp, so that the
-detector's fail-safe messages for stale input (its watchdog, published between samples) are
-counted apart (``fail_safe_alarms``) instead of being taken for decisions.
+The demo itself subscribes to the mock's joint states and ground truth and to the detector's
+stamped outputs, and joins them per sample by ``header.stamp``
+(:class:`~nullspace_collision.live_recording.LiveRecorder`): the decision comes from
+``~/collision_stamped``, which carries the input's stamp and tells the detector's fail-safe
+apart, so its fail-safe messages for stale input between samples are counted apart
+(``fail_safe_alarms``) and the decisions it took for a sample while the input was stale too
+(``fail_safe_samples``), neither taken for detections. It prints one line per change of state
+(time, command No., ``||tau_n||``, threshold, COLLISION/ok, ground truth) and at the end the
+report of :func:`nullspace_collision.analysis.analyze` over what it received (the same
+findings and the same text and JSON as ``nullspace-collision analyze`` on a bag, see
+:mod:`nullspace_collision.report`): detection events, the collisions applied and detected
+with their delays (ms and samples), false alarms, the flags raised in manipulation phases,
+and the detector's own processing time from its diagnostics. ``--json`` prints the summary as
+one JSON object on stdout (the live lines then go to stderr).
 
 It stops after ``--duration`` (default: one full cycle of the scenario) or on Ctrl-C /
 SIGTERM, and always stops its children: SIGINT, then SIGTERM, then SIGKILL, each with a
@@ -40,9 +42,7 @@ interrupted (the summary of what was seen is still printed), 2 on an error (one 
 from __future__ import annotations
 
 import argparse
-import bisect
-import collections
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 import contextlib
 from dataclasses import dataclass
 import json
@@ -55,15 +55,15 @@ import tempfile
 import time
 from typing import Any, TextIO
 
-import numpy as np
-
-from ..core.runs import true_runs
-from ..detector_setup import detector_setup, write_ros_params
+from .. import report
+from ..analysis import analyze
+from ..config import build_model
+from ..detector_setup import DetectorSetup, detector_setup, write_ros_params
 from ..exceptions import ConfigError, InvalidValue
+from ..live_recording import LiveRecorder, LiveSample, live_inputs
 from ..supervisor import Child, DomainLease, console_command, ros_environment
 
 __all__ = [
-    'DemoRow',
     'command',
     'format_summary',
     'register',
@@ -76,282 +76,65 @@ MOCK_NAMESPACE = '/xarm'
 JOINT_STATES = f'{MOCK_NAMESPACE}/joint_states'
 TRUTH = f'{MOCK_NAMESPACE}/mock_xarm'
 DETECTOR = '/detector'
+#: The ground truth the demo joins, by key of :class:`~nullspace_collision.analysis.
+#: GroundTruth` (the collision is the collision wrench's force, by stamp).
+TRUTH_TOPICS = {
+    'collision': f'{TRUTH}/ground_truth/collision_wrench',
+    'collision_wrench': f'{TRUTH}/ground_truth/collision_wrench',
+    'manipulation_wrench': f'{TRUTH}/ground_truth/manipulation_wrench',
+    'command': f'{TRUTH}/command_number',
+}
 #: Bounded waits [s].
 STARTUP_TIMEOUT = 60.0
 STALL_GRACE = 10.0
-#: Longest wait for the unstamped value that goes with a stamped message [s].
-RESOLVE_DELAY = 0.5
-#: A sample whose other half (detector or ground truth) is this much older than the newest
-#: is counted as lost [s].
-PRUNE_AFTER = 2.0
 
-
-# -- rows and the summary -------------------------------------------------------------------------
-@dataclass(frozen=True)
-class DemoRow:
-    """One sample as the demo saw it: detector output joined with the ground truth by stamp.
-
-    Attributes:
-        stamp_ns: ``header.stamp`` of the sample [ns].
-        command: command number running.
-        norm: ``||tau_n||`` the detector computed [N·m].
-        collision: the detector's decision.
-        truth_collision: a collision force acts (ground truth).
-        collision_force: its magnitude [N].
-        manipulation_force: the tool's force magnitude [N].
-    """
-
-    stamp_ns: int
-    command: int
-    norm: float
-    collision: bool
-    truth_collision: bool
-    collision_force: float
-    manipulation_force: float
-
-
-def summarize(rows: Sequence[DemoRow], *, rate_hz: float, threshold: float,
-              debounce_samples: int = 1, latch: bool = False,
-              expected: int | None = None) -> dict[str, Any]:
-    """Return the demo's results from its rows (plain JSON-ready values).
-
-    A collision phase is a run of ground-truth collision samples. It is *detected* when the
-    detector flags a sample from its onset to ``debounce_samples`` samples after its end;
-    the delay is from the onset to the first flagged sample. A *false alarm* is a run of
-    flagged samples that touches no collision phase (with that same margin).
-
-    A flag on a sample whose ``||tau_n||`` is not above the threshold cannot be a detection
-    (the effective threshold is never below it, debounce only delays flags), unless
-    ``latch`` holds an earlier one: it is the detector's fail-safe (input stale just before),
-    counted as ``fail_safe_samples`` and left out of detections and false alarms.
-
-    Args:
-        rows: the samples, in any order (sorted by stamp here).
-        rate_hz: the sample rate [Hz].
-        threshold: the detector's threshold [N·m].
-        debounce_samples: the detector's debounce.
-        latch: the detector's latch.
-        expected: samples the run should have had (to report losses), or None.
-
-    Returns:
-        ``samples``, ``samples_expected``, ``collisions_applied``, ``collisions_detected``,
-        ``false_alarms``, ``false_alarm_samples``, ``false_alarm_events``,
-        ``fail_safe_samples``, ``collisions``
-        and ``manipulations`` (one entry per phase or event), ``max_norm_collision_free``
-        [N·m] and ``threshold`` [N·m]; times in seconds from the first sample.
-    """
-    rows = sorted(rows, key=lambda r: r.stamp_ns)
-    period = 1.0 / rate_hz
-    if not rows:
-        return {'samples': 0, 'samples_expected': expected, 'threshold': threshold,
-                'collisions_applied': 0, 'collisions_detected': 0, 'false_alarms': 0,
-                'false_alarm_samples': 0, 'false_alarm_events': [], 'fail_safe_samples': 0,
-                'collisions': [], 'manipulations': [],
-                'max_norm_collision_free': None}
-    stamp = np.array([r.stamp_ns for r in rows], dtype=np.int64)
-    t = (stamp - stamp[0]) * 1e-9
-    norm = np.array([r.norm for r in rows])
-    flag = np.array([r.collision for r in rows], dtype=bool)
-    fail_safe = flag & (np.array([r.norm for r in rows]) <= threshold) & (not latch)
-    flag &= ~fail_safe
-    truth = np.array([r.truth_collision for r in rows], dtype=bool)
-    force = np.array([r.collision_force for r in rows])
-    manip = np.array([r.manipulation_force for r in rows])
-    command = np.array([r.command for r in rows], dtype=np.int64)
-    margin_ns = round(debounce_samples * period * 1e9)
-    covered = np.zeros(len(rows), dtype=bool)
-    collisions = []
-    for a, b in true_runs(truth):
-        end_ns = stamp[b - 1] + margin_ns
-        window = (stamp >= stamp[a]) & (stamp <= end_ns)
-        covered |= window
-        hits = np.flatnonzero(window & flag)
-        entry: dict[str, Any] = {
-            'onset_s': round(float(t[a]), 3), 'end_s': round(float(t[b - 1]), 3),
-            'command': int(command[a]), 'samples': int(b - a),
-            'peak_force_n': round(float(force[a:b].max()), 2),
-            'peak_norm': round(float(norm[window].max()), 4),
-            'detected': bool(hits.size), 'delay_ms': None, 'delay_samples': None,
-        }
-        if hits.size:
-            delay = (stamp[hits[0]] - stamp[a]) * 1e-9
-            entry['delay_ms'] = round(delay * 1e3, 1)
-            entry['delay_samples'] = int(round(delay / period))
-        collisions.append(entry)
-    alarms = [(a, b) for a, b in true_runs(flag) if not covered[a:b].any()]
-    false_alarms = [{
-        'onset_s': round(float(t[a]), 3), 'command': int(command[a]), 'samples': int(b - a),
-        'peak_norm': round(float(norm[a:b].max()), 4),
-        'manipulation': bool(np.any(manip[a:b] > 0.0)),
-    } for a, b in alarms]
-    manipulations = []
-    for a, b in true_runs((manip > 0.0) & ~truth):
-        manipulations.append({
-            'onset_s': round(float(t[a]), 3), 'end_s': round(float(t[b - 1]), 3),
-            'command': int(command[a]), 'samples': int(b - a),
-            'peak_force_n': round(float(manip[a:b].max()), 2),
-            'peak_norm': round(float(norm[a:b].max()), 4),
-            'flagged_samples': int(np.count_nonzero(flag[a:b])),
-        })
-    free = ~covered
-    return {
-        'samples': len(rows),
-        'samples_expected': expected,
-        'threshold': threshold,
-        'collisions_applied': len(collisions),
-        'collisions_detected': sum(1 for c in collisions if c['detected']),
-        'false_alarms': len(alarms),
-        'false_alarm_samples': int(sum(b - a for a, b in alarms)),
-        'false_alarm_events': false_alarms,
-        'fail_safe_samples': int(np.count_nonzero(fail_safe)),
-        'collisions': collisions,
-        'manipulations': manipulations,
-        'max_norm_collision_free': (round(float(norm[free].max()), 4) if free.any()
-                                    else None),
-    }
-
-
-def format_summary(summary: dict[str, Any]) -> str:
-    """Return the summary as text for a terminal."""
-    lines = ['', f"summary: {summary['scenario']}, {summary['duration_s']:g} s at "
-             f"{summary['rate_hz']:g} Hz, ROS domain {summary['domain_id']}"]
-    expected = summary.get('samples_expected')
-    lost = '' if expected is None else f' of {expected} sent'
-    lines.append(f"  samples      {summary['samples']}{lost}")
-    lines.append(f"  threshold    {summary['threshold']:.3f} N·m ({summary['threshold_note']})")
-    lines.append(f"  collisions   {summary['collisions_detected']} detected / "
-                 f"{summary['collisions_applied']} applied")
-    for c in summary['collisions']:
-        when = (f"delay {c['delay_ms']:.0f} ms ({c['delay_samples']} samples)" if c['detected']
-                else 'MISSED')
-        lines.append(f"    No.{c['command']} at {c['onset_s']:.2f}-{c['end_s']:.2f} s, peak "
-                     f"{c['peak_force_n']:.1f} N, max ||tau_n|| {c['peak_norm']:.2f} N·m: "
-                     f"{when}")
-    manipulations = summary['manipulations']
-    flagged = sum(m['flagged_samples'] for m in manipulations)
-    lines.append(f"  manipulation {len(manipulations)} phase(s), {flagged} sample(s) flagged")
-    for m in manipulations:
-        lines.append(f"    No.{m['command']} at {m['onset_s']:.2f}-{m['end_s']:.2f} s, peak "
-                     f"{m['peak_force_n']:.1f} N, max ||tau_n|| {m['peak_norm']:.2f} N·m: "
-                     f"{m['flagged_samples']} flagged")
-    lines.append(f"  false alarms {summary['false_alarms']} ({summary['false_alarm_samples']} "
-                 f"samples)")
-    for f in summary['false_alarm_events']:
-        lines.append(f"    at {f['onset_s']:.2f} s (No.{f['command']}), {f['samples']} "
-                     f"sample(s), max ||tau_n|| {f['peak_norm']:.2f} N·m")
-    if summary.get('fail_safe_alarms') or summary.get('fail_safe_samples'):
-        lines.append(f"  fail-safe    {summary.get('fail_safe_samples', 0)} sample(s) flagged "
-                     f"and {summary.get('fail_safe_alarms', 0)} message(s) between samples "
-                     f"for stale input (the detector's watchdog, not detections)")
-    if summary['max_norm_collision_free'] is not None:
-        lines.append(f"  max ||tau_n|| outside collisions {summary['max_norm_collision_free']:.3f}"
-                     f" N·m (threshold {summary['threshold']:.3f} N·m)")
-    p50, p99 = summary.get('processing_p50_us'), summary.get('processing_p99_us')
-    if p50 is not None:
-        lines.append(f'  detector processing per message: p50 {p50:.0f} us, p99 {p99:.0f} us '
-                     f'(its diagnostics)')
-    if summary.get('interrupted'):
-        lines.append('  (interrupted before the end)')
-    return '\n'.join(lines)
+Say = Callable[[str], None]
 
 
 # -- the live monitor -----------------------------------------------------------------------------
-def _force(wrench: Any) -> float:
-    f = wrench.wrench.force
-    return math.sqrt(f.x * f.x + f.y * f.y + f.z * f.z)
-
-
 def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-class _Ordered:
-    """Values of one unstamped topic in publication order (by source timestamp).
-
-    The value in force for a stamped message of the same publisher is the last one published
-    before it: the mock publishes the command number just before the wrenches of a sample,
-    the detector its decision just before the stamped torque.
-    """
-
-    def __init__(self) -> None:
-        self.times: list[int] = []
-        self.values: list[Any] = []
-        self._offset = 0
-        self.skipped: list[Any] = []
-
-    def add(self, source_ns: int, value: Any) -> None:
-        if self.times and source_ns < self.times[-1]:
-            k = bisect.bisect_right(self.times, source_ns)
-            self.times.insert(k, source_ns)
-            self.values.insert(k, value)
-        else:
-            self.times.append(source_ns)
-            self.values.append(value)
-
-    def newer_than(self, source_ns: int) -> bool:
-        """Tell whether a value published after ``source_ns`` has arrived."""
-        return bool(self.times) and self.times[-1] > source_ns
-
-    def take(self, source_ns: int, default: Any) -> Any:
-        """Return the last value published before ``source_ns``; forget the older ones.
-
-        Values passed over (published before it, never in force for a stamped message) are
-        kept in :attr:`skipped`.
-        """
-        k = bisect.bisect_left(self.times, source_ns, lo=self._offset) - 1
-        if k < self._offset:
-            return default
-        self.skipped.extend(self.values[self._offset:k])
-        self._offset = k  # the value may hold for the next message too
-        if self._offset > 4096:
-            del self.times[:self._offset], self.values[:self._offset]
-            self._offset = 0
-            k = 0
-        return self.values[k]
+def _wrench(msg: Any) -> tuple[float, ...]:
+    f, m = msg.wrench.force, msg.wrench.torque
+    return (f.x, f.y, f.z, m.x, m.y, m.z)
 
 
 class _Monitor:
-    """The demo's own node: joins detector outputs and ground truth by stamp.
+    """The demo's own node: every callback hands its message to a :class:`LiveRecorder`."""
 
-    Every callback only stores; :meth:`resolve` pairs the unstamped values (decision,
-    command number) with the stamped messages by source timestamp and joins the detector's
-    samples with the ground truth by ``header.stamp``.
-    """
-
-    def __init__(self, context: Any) -> None:
+    def __init__(self, context: Any, recorder: LiveRecorder) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Bool, Int32
+        from std_msgs.msg import Int32
 
+        self.recorder = recorder
         self.node = Node('demo_monitor', context=context, start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         sub = self.node.create_subscription
-        self.decision_sub = sub(Bool, f'{DETECTOR}/collision', self._on_decision, deep)
-        self.tau_n_sub = sub(JointState, f'{DETECTOR}/null_space_torque', self._on_tau_n, deep)
-        sub(Int32, f'{TRUTH}/command_number', self._on_command, deep)
-        sub(WrenchStamped, f'{TRUTH}/ground_truth/manipulation_wrench', self._on_manipulation,
-            deep)
-        sub(WrenchStamped, f'{TRUTH}/ground_truth/collision_wrench', self._on_collision, deep)
-        # Only counted (the mock waits for this subscriber too), so raw: nothing to decode.
-        sub(JointState, JOINT_STATES, self._on_joint_state, 10, raw=True)
+        self.detector_subs = [
+            sub(DiagnosticArray, f'{DETECTOR}/collision_stamped', self._on_decision, deep),
+            sub(JointState, f'{DETECTOR}/null_space_torque',
+                lambda m: self._on_torque('tau_n', m), deep),
+            sub(JointState, f'{DETECTOR}/external_torque',
+                lambda m: self._on_torque('tau_ext', m), deep),
+        ]
+        sub(JointState, JOINT_STATES, self._on_joint_state, deep)
+        sub(Int32, TRUTH_TOPICS['command'], self._on_command, deep)
+        for kind in ('collision_wrench', 'manipulation_wrench'):
+            sub(WrenchStamped, TRUTH_TOPICS[kind],
+                lambda m, kind=kind: recorder.add_wrench(kind, _stamp_ns(m.header), _wrench(m)),
+                deep)
         sub(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.decisions = _Ordered()
-        self.commands = _Ordered()
-        self.tau_n: collections.deque[tuple[int, int, float, float]] = collections.deque()
-        self.collision: collections.deque[tuple[int, int, float, float]] = collections.deque()
-        self.manipulation: dict[int, float] = {}
-        self.detections: dict[int, tuple[float, bool]] = {}
-        self.truth: dict[int, tuple[int, float, float]] = {}
         self.first_sample: float | None = None
         self.diagnostics: dict[str, str] = {}
-        self.lost = 0
-        self._streaming = False
 
     def spin(self, duration: float) -> None:
         """Run callbacks for ``duration`` [s]."""
@@ -361,96 +144,36 @@ class _Monitor:
 
     def detector_matched(self) -> bool:
         """Tell whether the detector's outputs reach the demo."""
-        return (self.decision_sub.get_publisher_count() > 0
-                and self.tau_n_sub.get_publisher_count() > 0)
+        return all(s.get_publisher_count() > 0 for s in self.detector_subs)
 
-    def _on_decision(self, msg: Any, info: Any) -> None:
-        self.decisions.add(info['source_timestamp'], bool(msg.data))
+    def _on_decision(self, msg: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
 
-    def _on_tau_n(self, msg: Any, info: Any) -> None:
-        norm = math.sqrt(sum(v * v for v in msg.effort))
-        self.tau_n.append((info['source_timestamp'], _stamp_ns(msg.header), norm,
-                           time.monotonic()))
+        from ..nodes.processing import FAIL_SAFE_NO_SAMPLE
 
-    def _on_command(self, msg: Any, info: Any) -> None:
-        self.commands.add(info['source_timestamp'], int(msg.data))
+        status = msg.status[0]
+        if status.message == FAIL_SAFE_NO_SAMPLE:
+            self.recorder.add_fail_safe()
+            return
+        self.recorder.add_decision(_stamp_ns(msg.header), status.level != DiagnosticStatus.OK,
+                                   status.level == DiagnosticStatus.STALE)
 
-    def _on_manipulation(self, msg: Any) -> None:
-        self.manipulation[_stamp_ns(msg.header)] = _force(msg)
+    def _on_torque(self, kind: str, msg: Any) -> None:
+        self.recorder.add_torque(kind, _stamp_ns(msg.header), msg.name, msg.effort)
 
-    def _on_collision(self, msg: Any, info: Any) -> None:
-        self.collision.append((info['source_timestamp'], _stamp_ns(msg.header), _force(msg),
-                               time.monotonic()))
-
-    def _on_joint_state(self, data: bytes) -> None:
+    def _on_joint_state(self, msg: Any, info: Any) -> None:
         if self.first_sample is None:
             self.first_sample = time.monotonic()
+        self.recorder.add_joint_state(_stamp_ns(msg.header), int(info['received_timestamp']),
+                                      msg.name, msg.position, msg.velocity, msg.effort)
+
+    def _on_command(self, msg: Any, info: Any) -> None:
+        self.recorder.add_command(int(info['received_timestamp']), int(msg.data))
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
             if status.name.startswith(f'{DETECTOR}:'):
                 self.diagnostics = {kv.key: kv.value for kv in status.values}
-
-    @property
-    def fail_safe_alarms(self) -> int:
-        """Collision messages of the detector for no sample (stale input...) once streaming."""
-        return sum(1 for v in self.decisions.skipped if v)
-
-    def resolve(self, final: bool = False) -> Iterator[DemoRow]:
-        """Yield the samples complete on both sides, in arrival order.
-
-        A stamped message is resolved once a later unstamped value has arrived (so the one in
-        force is known), after :data:`RESOLVE_DELAY`, or at the end (``final``).
-        """
-        now = time.monotonic()
-        while self.tau_n:
-            source, stamp, norm, arrived = self.tau_n[0]
-            if not (final or self.decisions.newer_than(source)
-                    or now - arrived > RESOLVE_DELAY):
-                break
-            self.tau_n.popleft()
-            decision = bool(self.decisions.take(source, False))
-            if not self._streaming:  # fail-safe messages before the stream are expected
-                self._streaming = True
-                self.decisions.skipped.clear()
-            if stamp in self.truth:
-                yield self._row(stamp, (norm, decision), self.truth.pop(stamp))
-            else:
-                self.detections[stamp] = (norm, decision)
-        while self.collision:
-            source, stamp, force, arrived = self.collision[0]
-            waited = now - arrived > RESOLVE_DELAY
-            if not (final or waited or (self.commands.newer_than(source)
-                                        and stamp in self.manipulation)):
-                break
-            self.collision.popleft()
-            truth = (int(self.commands.take(source, 0)), force,
-                     self.manipulation.pop(stamp, 0.0))
-            if stamp in self.detections:
-                yield self._row(stamp, self.detections.pop(stamp), truth)
-            else:
-                self.truth[stamp] = truth
-        self._prune(now, final)
-
-    def _row(self, stamp: int, detection: tuple[float, bool],
-             truth: tuple[int, float, float]) -> DemoRow:
-        norm, decision = detection
-        command, force, manip = truth
-        return DemoRow(stamp, command, norm, decision, force > 0.0, force, manip)
-
-    def _prune(self, now: float, final: bool) -> None:
-        """Forget halves whose other half never came (counted as lost)."""
-        newest = max(max(self.detections, default=0), max(self.truth, default=0))
-        horizon = newest - round(PRUNE_AFTER * 1e9)
-        for table in (self.detections, self.truth):
-            if len(table) > 64 or final:
-                old = [k for k in table if final or k < horizon]
-                for k in old:
-                    del table[k]
-                self.lost += len(old)
-        if len(self.manipulation) > 1024:
-            for k in [k for k in self.manipulation if k < horizon]:
-                del self.manipulation[k]
 
     def close(self) -> None:
         """Stop the executor and destroy the node."""
@@ -458,18 +181,33 @@ class _Monitor:
         self.node.destroy_node()
 
 
-def _state_line(row: DemoRow, t: float, threshold: float) -> str:
+def _norm(values: Sequence[float]) -> float:
+    return math.sqrt(sum(v * v for v in values))
+
+
+def _force(wrench: Sequence[float]) -> float:
+    return _norm(wrench[:3])
+
+
+def _state_key(sample: LiveSample) -> tuple[Any, ...]:
+    return (sample.command, sample.decision, sample.fail_safe,
+            _force(sample.collision_wrench) > 0.0, _force(sample.manipulation_wrench) > 0.0)
+
+
+def _state_line(sample: LiveSample, t: float, threshold: float) -> str:
     verdict = 'ok'
-    if row.collision:
-        verdict = 'COLLISION' if row.norm > threshold else 'fail-safe'
-    if row.truth_collision:
-        truth = f'collision {row.collision_force:5.1f} N'
-    elif row.manipulation_force > 0.0:
-        truth = f'manipulation {row.manipulation_force:5.1f} N'
+    if sample.decision:
+        verdict = 'fail-safe' if sample.fail_safe else 'COLLISION'
+    collision, manipulation = _force(sample.collision_wrench), _force(
+        sample.manipulation_wrench)
+    if collision > 0.0:
+        truth = f'collision {collision:5.1f} N'
+    elif manipulation > 0.0:
+        truth = f'manipulation {manipulation:5.1f} N'
     else:
         truth = 'free'
-    return (f'{t:8.2f} s  No.{row.command}  ||tau_n|| {row.norm:6.2f} N·m  threshold '
-            f'{threshold:5.2f}  {verdict:<9}  truth: {truth}')
+    return (f'{t:8.2f} s  No.{sample.command}  ||tau_n|| {_norm(sample.tau_n):6.2f} N·m  '
+            f'threshold {threshold:5.2f}  {verdict:<9}  truth: {truth}')
 
 
 def _float(values: dict[str, str], key: str) -> float | None:
@@ -478,6 +216,31 @@ def _float(values: dict[str, str], key: str) -> float | None:
     except (KeyError, ValueError):
         return None
     return value if math.isfinite(value) else None
+
+
+# -- the run --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Plan:
+    """What the demo runs: the scenario, its rate, how long, and the detector's setup."""
+
+    scenario: str
+    name: str
+    rate: float
+    seed: int
+    duration: float
+    expected: int
+    setup: DetectorSetup
+
+
+@dataclass
+class _Seen:
+    """What a run received: the joined samples and the rest the summary needs."""
+
+    samples: list[LiveSample]
+    recorder: LiveRecorder
+    diagnostics: dict[str, str]
+    domain: int
+    interrupted: bool
 
 
 def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
@@ -499,18 +262,27 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
         live: where the live lines go.
 
     Returns:
-        The summary (see :func:`summarize`) with ``scenario``, ``duration_s``, ``rate_hz``,
-        ``domain_id``, ``config_source``, ``threshold_note``, ``processing_p50_us``,
-        ``processing_p99_us`` (the detector's diagnostics), ``fail_safe_alarms`` (collision
-        messages the detector sent for no sample: stale or invalid input),
-        ``samples_unmatched`` (detector or ground-truth halves whose other half never came),
-        ``interrupted``.
+        The summary, see :func:`summarize`.
 
     Raises:
         InvalidValue: a bad duration, rate or seed.
         ConfigError: bad detector parameters, or a child that fails to start (with its last
             output lines).
     """
+    def say(text: str) -> None:
+        print(text, file=live, flush=True)
+
+    plan = _plan(duration, scenario, rate_hz, seed, params, threshold, say)
+    seen = _run(plan, log_dir, say)
+    return summarize(seen.samples, plan.setup, expected=plan.expected,
+                     fail_safe_alarms=_fail_safe_alarms(seen), lost=seen.recorder.lost,
+                     diagnostics=seen.diagnostics, interrupted=seen.interrupted,
+                     run={'scenario': plan.name, 'seed': plan.seed, 'domain_id': seen.domain})
+
+
+def _plan(duration: float | None, scenario: str, rate_hz: float | None, seed: int,
+          params: str | None, threshold: float | str | None, say: Say) -> _Plan:
+    """Check the arguments, load the scenario and choose the detector's parameters."""
     from ..sim import Simulator
 
     if duration is not None and not (math.isfinite(duration) and duration > 0.0):
@@ -521,16 +293,21 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
     rate = sim.rate_hz
     if duration is None:
         duration = sim.cycle_samples / rate
-    expected = max(1, round(duration * rate))
-
-    def say(text: str) -> None:
-        print(text, file=live, flush=True)
-
     say(f'demo: scenario {sim.scenario.name} at {rate:g} Hz for {duration:.2f} s; preparing '
         f'the detector parameters')
     setup = detector_setup(params, threshold=threshold, scenario=scenario, rate_hz=rate,
                            seed=seed)
-    cfg = setup.config
+    return _Plan(scenario, sim.scenario.name, rate, seed, duration,
+                 max(1, round(duration * rate)), setup)
+
+
+def _run(plan: _Plan, log_dir: str | None, say: Say) -> _Seen:
+    """Start the children on a domain of the demo's own, watch them, always stop them."""
+    import rclpy
+    from rclpy.context import Context
+
+    cfg = plan.setup.config
+    recorder = LiveRecorder(build_model(cfg).joint_names)
     with DomainLease() as lease, _work_dir(log_dir) as tmp:
         domain = lease.domain_id
         env = ros_environment(domain)
@@ -538,68 +315,139 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
         os.environ.setdefault('RMW_IMPLEMENTATION', env['RMW_IMPLEMENTATION'])
         params_file = write_ros_params(cfg, Path(tmp) / 'detector.yaml')
         say(f'demo: ROS domain {domain} (DDS on loopback only)')
-        say(f'demo: detector parameters {setup.source}; threshold {cfg.threshold:.3f} N·m '
-            f'({setup.threshold_note})')
-
-        import rclpy
-        from rclpy.context import Context
-
+        say(f'demo: detector parameters {plan.setup.source}; threshold {cfg.threshold:.3f} '
+            f'N·m ({plan.setup.threshold_note})')
         context = Context()
         rclpy.init(context=context, domain_id=domain)
-        monitor = _Monitor(context)
+        monitor = _Monitor(context, recorder)
         children: list[Child] = []
-        rows: list[DemoRow] = []
+        samples: list[LiveSample] = []
         interrupted = True
         try:
             with _StopOnSignal() as stop:
-                detector = Child('detector', [
-                    *console_command('detector', 'nullspace_collision.nodes.detector_node'),
-                    '--ros-args', '--params-file', str(params_file),
-                    '-r', f'joint_states:={JOINT_STATES}'], env, Path(tmp) / 'detector.log')
-                children.append(detector)
-                deadline = time.monotonic() + STARTUP_TIMEOUT
-                while not stop.requested and not monitor.detector_matched():
-                    _check_alive(children)
-                    if time.monotonic() > deadline:
-                        raise ConfigError(f'detector: not up after {STARTUP_TIMEOUT:g} s:\n'
-                                          f'{detector.tail()}')
-                    monitor.spin(0.05)
-                if not stop.requested:
-                    mock = Child('mock_xarm', [
-                        *console_command('mock_xarm',
-                                         'nullspace_collision.nodes.mock_xarm_node'),
-                        '--ros-args', '-r', f'__ns:={MOCK_NAMESPACE}',
-                        '-p', f'scenario:={scenario}', '-p', f'rate_hz:={rate!r}',
-                        '-p', f'seed:={seed}', '-p', 'loop:=true',
-                        '-p', 'wait_for_subscribers:=2'],
-                        env, Path(tmp) / 'mock_xarm.log')
-                    children.append(mock)
-                    say(f'demo: started detector (pid {detector.process.pid}) and mock_xarm '
-                        f'(pid {mock.process.pid}); waiting for the first sample')
-                    rows, interrupted = _watch(monitor, stop, children, expected, rate,
-                                               duration, cfg.threshold, say)
+                children.append(_start_detector(params_file, env, Path(tmp)))
+                if _wait_for_detector(monitor, stop, children):
+                    children.append(_start_mock(plan, env, Path(tmp)))
+                    say(f'demo: started detector (pid {children[0].process.pid}) and '
+                        f'mock_xarm (pid {children[1].process.pid}); waiting for the first '
+                        f'sample')
+                    samples, interrupted = _watch(monitor, stop, children, plan, say)
                 for child in reversed(children):
                     child.stop()
         finally:
             for child in reversed(children):
                 child.stop()
             diagnostics = dict(monitor.diagnostics)
-            fail_safe, lost = monitor.fail_safe_alarms, monitor.lost
             monitor.close()
             context.try_shutdown()
-    summary = summarize(rows, rate_hz=rate, threshold=cfg.threshold,
-                        debounce_samples=cfg.debounce_samples, latch=cfg.latch,
-                        expected=expected)
-    summary.update({
-        'scenario': sim.scenario.name, 'duration_s': round(duration, 3), 'rate_hz': rate,
-        'seed': seed, 'domain_id': domain, 'config_source': setup.source,
-        'threshold_note': setup.threshold_note,
+    return _Seen(samples, recorder, diagnostics, domain, interrupted)
+
+
+def _start_detector(params_file: Path, env: dict[str, str], tmp: Path) -> Child:
+    return Child('detector', [
+        *console_command('detector', 'nullspace_collision.nodes.detector_node'),
+        '--ros-args', '--params-file', str(params_file),
+        '-r', f'joint_states:={JOINT_STATES}'], env, tmp / 'detector.log')
+
+
+def _start_mock(plan: _Plan, env: dict[str, str], tmp: Path) -> Child:
+    return Child('mock_xarm', [
+        *console_command('mock_xarm', 'nullspace_collision.nodes.mock_xarm_node'),
+        '--ros-args', '-r', f'__ns:={MOCK_NAMESPACE}',
+        '-p', f'scenario:={plan.scenario}', '-p', f'rate_hz:={plan.rate!r}',
+        '-p', f'seed:={plan.seed}', '-p', 'loop:=true', '-p', 'wait_for_subscribers:=2'],
+        env, tmp / 'mock_xarm.log')
+
+
+def _wait_for_detector(monitor: _Monitor, stop: _StopOnSignal,
+                       children: Sequence[Child]) -> bool:
+    """Wait until the detector's outputs reach the demo; False if asked to stop first."""
+    deadline = time.monotonic() + STARTUP_TIMEOUT
+    while not stop.requested and not monitor.detector_matched():
+        _check_alive(children)
+        if time.monotonic() > deadline:
+            raise ConfigError(f'detector: not up after {STARTUP_TIMEOUT:g} s:\n'
+                              f'{children[0].tail()}')
+        monitor.spin(0.05)
+    return not stop.requested
+
+
+def _fail_safe_alarms(seen: _Seen) -> int:
+    """Fail-safe messages for no sample between the run's first and last sample."""
+    if not seen.samples:
+        return 0
+    stamps = [s.stamp_ns for s in seen.samples]
+    return seen.recorder.fail_safe_between(min(stamps), max(stamps))
+
+
+def summarize(samples: Sequence[LiveSample], setup: DetectorSetup, *, expected: int,
+              fail_safe_alarms: int = 0, lost: int = 0,
+              diagnostics: dict[str, str] | None = None, interrupted: bool = False,
+              run: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Return the demo's summary: :func:`nullspace_collision.report.summarize` of the live run.
+
+    The samples go through :func:`~nullspace_collision.live_recording.live_inputs` and
+    :func:`~nullspace_collision.analysis.analyze`, as a bag through ``analyze``; the
+    detector's fail-safe decisions are left out of the findings and counted apart.
+
+    Args:
+        samples: the joined samples of the run, in time order.
+        setup: the detector's parameters.
+        expected: samples the run should have had.
+        fail_safe_alarms: fail-safe messages for no sample during the run.
+        lost: samples with a part that never came.
+        diagnostics: the detector's last diagnostic key/values.
+        interrupted: the run was stopped before its end.
+        run: more keys to put first (``scenario``, ``seed``, ``domain_id``).
+
+    Returns:
+        ``run``'s keys, ``samples_expected``, ``samples_unmatched``, ``fail_safe_samples``,
+        ``fail_safe_alarms``, ``processing_p50_us``, ``processing_p99_us`` (the detector's
+        diagnostics), ``interrupted``, and the report's keys (``samples``, ``detector``,
+        ``events``, ``collisions``, ``detected``, ``missed``, ``false_alarms``,
+        ``manipulations``, ``collision_free``, ...; ``degraded_samples`` is None: the live
+        outputs do not say).
+    """
+    diagnostics = diagnostics or {}
+    samples = sorted(samples, key=lambda s: s.stamp_ns)
+    out: dict[str, Any] = {
+        **(run or {}), 'samples_expected': expected, 'samples_unmatched': lost,
+        'fail_safe_samples': sum(1 for s in samples if s.fail_safe),
+        'fail_safe_alarms': fail_safe_alarms,
         'processing_p50_us': _float(diagnostics, 'processing p50 [us]'),
         'processing_p99_us': _float(diagnostics, 'processing p99 [us]'),
-        'fail_safe_alarms': fail_safe, 'samples_unmatched': lost,
         'interrupted': interrupted,
-    })
-    return summary
+    }
+    if not samples:
+        return {**out, 'samples': 0}
+    cfg = setup.config
+    recording, result = live_inputs(
+        samples, source=f'live {JOINT_STATES}', topic=JOINT_STATES,
+        joint_names=build_model(cfg).joint_names, threshold=cfg.threshold,
+        truth_topics=TRUTH_TOPICS)
+    found = analyze(recording, result, debounce_samples=cfg.debounce_samples)
+    return {**out, **report.summarize(recording, found, setup), 'degraded_samples': None}
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """Return the demo's summary as text for a terminal: the run, then the report."""
+    lines = ['', f"demo {summary.get('scenario', '')}, ROS domain {summary.get('domain_id')}"]
+    unmatched = summary['samples_unmatched']
+    lines.append(f"samples     {summary['samples']} of {summary['samples_expected']} sent"
+                 + (f', {unmatched} not matched on every topic' if unmatched else ''))
+    if summary['samples']:
+        lines += report.format_findings(summary)
+    if summary['fail_safe_alarms'] or summary['fail_safe_samples']:
+        lines.append(f"fail-safe   {summary['fail_safe_samples']} sample(s) flagged and "
+                     f"{summary['fail_safe_alarms']} message(s) between samples for stale "
+                     f"input (the detector's watchdog, not detections)")
+    p50, p99 = summary['processing_p50_us'], summary['processing_p99_us']
+    if p50 is not None:
+        lines.append(f'processing  detector per message: p50 {p50:.0f} us, p99 {p99:.0f} us '
+                     f'(its diagnostics)')
+    if summary['interrupted']:
+        lines.append('(interrupted before the end)')
+    return '\n'.join(lines)
 
 
 class _StopOnSignal:
@@ -643,14 +491,10 @@ def _check_alive(children: Sequence[Child]) -> None:
             raise ConfigError(f'{child.name} exited with code {code}:\n{child.tail()}')
 
 
-def _watch(monitor: _Monitor, stop: _StopOnSignal, children: Sequence[Child], expected: int,
-           rate: float, duration: float, threshold: float,
-           say: Any) -> tuple[list[DemoRow], bool]:
-    """Collect rows until ``expected`` samples are in, the stream stalls, or shutdown."""
-    period_ns = round(1e9 / rate)
-    rows: list[DemoRow] = []
-    first: int | None = None
-    state: list[Any] = [None]  # the last state printed
+def _watch(monitor: _Monitor, stop: _StopOnSignal, children: Sequence[Child], plan: _Plan,
+           say: Say) -> tuple[list[LiveSample], bool]:
+    """Collect samples until ``expected`` are in, the stream stalls, or shutdown."""
+    window = _Window(plan, say)
     deadline = time.monotonic() + STARTUP_TIMEOUT
     interrupted = True
     while not stop.requested:
@@ -662,35 +506,51 @@ def _watch(monitor: _Monitor, stop: _StopOnSignal, children: Sequence[Child], ex
                 raise ConfigError(f'no joint_states from the mock after {STARTUP_TIMEOUT:g} '
                                   f's:\n{children[-1].tail()}')
             continue
-        first = _take(monitor.resolve(), rows, first, expected, period_ns, threshold, say,
-                      state)
-        last = rows[-1].stamp_ns if rows else None
-        if first is not None and last is not None and last >= first + (expected - 1) * period_ns:
+        window.take(monitor.recorder.complete())
+        if window.full:
             interrupted = False
             break
-        if now > monitor.first_sample + duration + STALL_GRACE:
-            say(f'demo: the stream stalled: {len(rows)} of {expected} samples seen')
+        if now > monitor.first_sample + plan.duration + STALL_GRACE:
+            say(f'demo: the stream stalled: {len(window.samples)} of {plan.expected} samples '
+                f'seen')
             interrupted = False
             break
-    _take(monitor.resolve(final=True), rows, first, expected, period_ns, threshold, say,
-          state)
-    return rows, interrupted
+    window.take(monitor.recorder.complete(final=True))
+    return window.samples, interrupted
 
 
-def _take(new: Iterator[DemoRow], rows: list[DemoRow], first: int | None, expected: int,
-          period_ns: int, threshold: float, say: Any, state: list[Any]) -> int | None:
-    """Append the new rows within the run, printing a line per change of state."""
-    for row in new:
-        if first is None:
-            first = row.stamp_ns
-        if not first <= row.stamp_ns < first + expected * period_ns:
-            continue
-        rows.append(row)
-        key = (row.command, row.collision, row.truth_collision, row.manipulation_force > 0.0)
-        if key != state[0]:
-            state[0] = key
-            say(_state_line(row, (row.stamp_ns - first) * 1e-9, threshold))
-    return first
+class _Window:
+    """The run's samples: ``expected`` from the first, a live line per change of state."""
+
+    def __init__(self, plan: _Plan, say: Say) -> None:
+        self.samples: list[LiveSample] = []
+        self._period_ns = round(1e9 / plan.rate)
+        self._expected = plan.expected
+        self._threshold = plan.setup.config.threshold
+        self._say = say
+        self._first: int | None = None
+        self._state: tuple[Any, ...] | None = None
+
+    @property
+    def full(self) -> bool:
+        """Whether the last sample of the run is in."""
+        return bool(self.samples) and self._first is not None and (
+            self.samples[-1].stamp_ns >= self._first + (self._expected - 1) * self._period_ns)
+
+    def take(self, new: Iterator[LiveSample]) -> None:
+        """Keep the new samples within the run, printing a line per change of state."""
+        for sample in new:
+            if self._first is None:
+                self._first = sample.stamp_ns
+            if not (self._first <= sample.stamp_ns
+                    < self._first + self._expected * self._period_ns):
+                continue
+            self.samples.append(sample)
+            key = _state_key(sample)
+            if key != self._state:
+                self._state = key
+                self._say(_state_line(sample, (sample.stamp_ns - self._first) * 1e-9,
+                                      self._threshold))
 
 
 # -- the command ----------------------------------------------------------------------------------
