@@ -87,8 +87,8 @@ class LiveRecorder:
         self._decision_order: list[int] = []
         self._fail_safe_after: list[int] = []
         self._newest = 0
-        #: samples dropped because a part never came (either side).
-        self.lost = 0
+        #: stamps of the samples dropped because a part never came (either side).
+        self.unmatched: list[int] = []
 
     # -- what arrives ----------------------------------------------------------------------
     def _pick(self, names: Sequence[str], values: Sequence[float]) -> tuple[float, ...]:
@@ -145,7 +145,7 @@ class LiveRecorder:
         """Yield the samples whose parts are all in, in the order their joint states came.
 
         A sample still missing a part once one :data:`PRUNE_AFTER_NS` newer is in, or at the
-        end (``final``), is dropped and counted in :attr:`lost`.
+        end (``final``), is dropped and its stamp kept in :attr:`unmatched`.
         """
         while self._arrival:
             stamp = self._arrival[0]
@@ -163,12 +163,18 @@ class LiveRecorder:
                              tau_ext, cw, mw, command)
         self._prune(final)
 
+    @property
+    def lost(self) -> int:
+        """Samples dropped because a part never came (either side)."""
+        return len(self.unmatched)
+
     def _drop(self, stamp: int, lost: bool = True) -> None:
         self._arrival.popleft()
         del self._joints[stamp]
         for table in self._parts.values():
             table.pop(stamp, None)
-        self.lost += lost
+        if lost:
+            self.unmatched.append(stamp)
 
     def _prune(self, final: bool) -> None:
         """Forget detector or truth parts whose joint state never came (counted as lost)."""
@@ -179,7 +185,7 @@ class LiveRecorder:
             for k in old:
                 del table[k]
             orphans.update(old)
-        self.lost += len(orphans)
+        self.unmatched.extend(sorted(orphans))
 
     def fail_safe_between(self, first_ns: int, last_ns: int) -> int:
         """Return the fail-safe messages for no sample between two samples' decisions.

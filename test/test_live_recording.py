@@ -106,7 +106,7 @@ def test_a_sample_missing_a_part_waits_then_is_lost() -> None:
     feed(recorder, late)
     stamps = [s.stamp_ns for s in recorder.complete()]
     assert STAMP0 + PERIOD not in stamps and stamps[0] == STAMP0 + 2 * PERIOD
-    assert recorder.lost == 1
+    assert recorder.lost == 1 and recorder.unmatched == [STAMP0 + PERIOD]
 
 
 def test_live_inputs_leave_fail_safe_decisions_out_of_the_detections() -> None:

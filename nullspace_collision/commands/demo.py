@@ -275,7 +275,7 @@ def run_demo(*, duration: float | None = None, scenario: str = 'paper_u_cycle',
     plan = _plan(duration, scenario, rate_hz, seed, params, threshold, say)
     seen = _run(plan, log_dir, say)
     return summarize(seen.samples, plan.setup, expected=plan.expected,
-                     fail_safe_alarms=_fail_safe_alarms(seen), lost=seen.recorder.lost,
+                     fail_safe_alarms=_fail_safe_alarms(seen), lost=_unmatched(seen, plan),
                      diagnostics=seen.diagnostics, interrupted=seen.interrupted,
                      run={'scenario': plan.name, 'seed': plan.seed, 'domain_id': seen.domain})
 
@@ -370,6 +370,19 @@ def _wait_for_detector(monitor: _Monitor, stop: _StopOnSignal,
                               f'{children[0].tail()}')
         monitor.spin(0.05)
     return not stop.requested
+
+
+def _unmatched(seen: _Seen, plan: _Plan) -> int:
+    """Samples of the run (from its first, ``expected`` periods) not received on every topic.
+
+    Without a first sample, every one dropped; after the run, the mock's next samples still
+    in flight when the demo stopped are not counted.
+    """
+    if not seen.samples:
+        return seen.recorder.lost
+    first = min(s.stamp_ns for s in seen.samples)
+    end = first + plan.expected * round(1e9 / plan.rate)
+    return sum(1 for stamp in seen.recorder.unmatched if first <= stamp < end)
 
 
 def _fail_safe_alarms(seen: _Seen) -> int:
@@ -585,8 +598,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         'demo', help='the mock xArm 6 and the detector, live over DDS (loopback)',
         description='Start the mock xArm 6 and the detector as separate processes on a ROS '
                     'domain of their own (DDS on loopback), print one line per change of state '
-                    'and a summary: collisions detected / applied, false alarms, detection '
-                    'delays.')
+                    'and the report of analyze over what was received: collisions detected / '
+                    'applied, detection delays, false alarms, flags during manipulation.')
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help='run length [s] (default: one cycle of the scenario)')
     parser.add_argument('--scenario', default='paper_u_cycle', metavar='NAME',
