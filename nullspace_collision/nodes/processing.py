@@ -102,10 +102,13 @@ class DetectorOutputs:
     :data:`FAIL_SAFE_NO_SAMPLE`, so that a consumer counts it apart from the decisions. The
     fixed-size alternatives (a Vector3Stamped, a Header with the decision in ``frame_id``)
     would have to give their fields another meaning, and rclpy publishes any of them at about
-    the same cost (20-27 µs per message measured on the 2-core VM for Bool, Header,
-    Vector3Stamped and this one, a subscriber matched). To keep the node's work per message
-    where it was when nobody listens, the topic is only published while it has a subscriber
-    (checked once per batch, :meth:`refresh`, about 1.3 µs).
+    the same cost (19-27 µs per message for Bool, Header, Vector3Stamped and this one, a
+    subscriber matched; 2-core VM). To keep the node's work per message where it was when
+    nobody listens, the topic is only published while it has a subscriber (checked once per
+    batch, :meth:`refresh`, about 1.3 µs). Measured on the node's callback, one message per
+    call, 3000 calls, three runs each at a load average of 2: p50 347-355 µs before this
+    topic, 343-364 µs with it and no subscriber, 394-401 µs with a subscriber in the same
+    process.
 
     Args:
         node: the node that owns the publishers.
