@@ -105,13 +105,15 @@ class _Monitor:
     """The demo's own node: every callback hands its message to a :class:`LiveRecorder`."""
 
     def __init__(self, context: Any, recorder: LiveRecorder) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
         from geometry_msgs.msg import WrenchStamped
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Int32
+
+        from ..nodes.processing import FAIL_SAFE_NO_SAMPLE
 
         self.recorder = recorder
         self.node = Node('demo_monitor', context=context, start_parameter_services=False)
@@ -135,6 +137,8 @@ class _Monitor:
         sub(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.first_sample: float | None = None
         self.diagnostics: dict[str, str] = {}
+        self._ok, self._stale = DiagnosticStatus.OK, DiagnosticStatus.STALE
+        self._no_sample = FAIL_SAFE_NO_SAMPLE
 
     def spin(self, duration: float) -> None:
         """Run callbacks for ``duration`` [s]."""
@@ -147,16 +151,12 @@ class _Monitor:
         return all(s.get_publisher_count() > 0 for s in self.detector_subs)
 
     def _on_decision(self, msg: Any) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus
-
-        from ..nodes.processing import FAIL_SAFE_NO_SAMPLE
-
         status = msg.status[0]
-        if status.message == FAIL_SAFE_NO_SAMPLE:
+        if status.message == self._no_sample:
             self.recorder.add_fail_safe()
             return
-        self.recorder.add_decision(_stamp_ns(msg.header), status.level != DiagnosticStatus.OK,
-                                   status.level == DiagnosticStatus.STALE)
+        self.recorder.add_decision(_stamp_ns(msg.header), status.level != self._ok,
+                                   status.level == self._stale)
 
     def _on_torque(self, kind: str, msg: Any) -> None:
         self.recorder.add_torque(kind, _stamp_ns(msg.header), msg.name, msg.effort)
