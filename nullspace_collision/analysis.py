@@ -36,8 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .arrays import BoolArray, FloatArray, IntArray
 from .core.compensation import VelocityEstimator
 from .core.detector import PAPER_SAFETY_FACTOR, BatchResult, DetectionPipeline
 from .core.model import RobotModel
@@ -60,9 +60,6 @@ __all__ = [
     'run_engine',
 ]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
-IntArray = NDArray[np.int64]
 
 #: Samples per call of the batch engine: big enough to amortise numpy's call overhead,
 #: small enough to keep a chunk's arrays in the CPU caches (measured best 4k to 16k).
@@ -549,7 +546,8 @@ class Analysis:
 
 
 def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int = 1,
-            factor: float = PAPER_SAFETY_FACTOR) -> Analysis:
+            factor: float = PAPER_SAFETY_FACTOR,
+            threshold: float | None = None) -> Analysis:
     """Return the findings of the batch engine's ``result`` over ``recording``.
 
     Args:
@@ -560,6 +558,10 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
         debounce_samples: the detector's debounce; a detection up to ``debounce - 1``
             samples after a collision's last sample still counts for it.
         factor: the paper's safety factor of the suggested threshold.
+        threshold: the detector's configured threshold sigma; with it the suggested threshold
+            is calibrated as the detector applies it (the statistic over the conditioning
+            guard's ``result.threshold / sigma``, see :mod:`nullspace_collision.calibration`);
+            without, on the statistic itself.
 
     Returns:
         The :class:`Analysis`.
@@ -583,7 +585,7 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
         near_collision[a:min(b + grace, total)] = True
     events = _events(recording, result, flagged, near_collision)
     outcomes = _outcomes(recording, truth_runs, flagged, norm, events, grace)
-    free = _collision_free(recording, result, flagged, factor)
+    free = _collision_free(recording, result, flagged, factor, threshold)
     top = int(np.argmax(norm))
     return Analysis(
         samples=total, duration_s=recording.duration, rate_hz=recording.rate_hz,
@@ -644,12 +646,15 @@ def _outcomes(recording: Recording, truth_runs: IntArray, flagged: BoolArray,
 
 
 def _collision_free(recording: Recording, result: BatchResult, flagged: BoolArray,
-                    factor: float) -> dict[str, Any]:
+                    factor: float, threshold: float | None) -> dict[str, Any]:
     """Return the :class:`Analysis` fields of the collision-free samples (``free_*``...)."""
     from .calibration import calibration_from_norms
 
     t, truth, total = recording.t, recording.truth, len(recording)
     norm = np.asarray(result.norm, dtype=float)
+    statistic = np.asarray(result.statistic, dtype=float)
+    if threshold is not None:  # as the detector compares it with sigma
+        statistic = statistic * (float(threshold) / np.asarray(result.threshold, dtype=float))
     if truth.collision is not None:
         free, basis = ~truth.collision, 'ground truth'
     else:
@@ -665,7 +670,7 @@ def _collision_free(recording: Recording, result: BatchResult, flagged: BoolArra
             free_max_norm=float(norm[k]), free_max_s=float(t[k]),
             free_max_command=None if truth.command is None else int(truth.command[k]),
             suggested=calibration_from_norms(
-                t[index], norm[index], factor=factor,
+                t[index], statistic[index], factor=factor,
                 gain=gain if np.all(np.isfinite(gain)) else None,
                 excluded=total - found['free_samples']))
     return found

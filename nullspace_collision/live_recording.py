@@ -236,9 +236,11 @@ def live_inputs(samples: Sequence[LiveSample], *, source: str, topic: str,
         q=column('q'), dq=dq, effort=column('effort'),
         velocity_source='messages' if np.all(np.isfinite(dq)) else 'none', truth=truth)
     tau_n = column('tau_n')
+    norm = np.linalg.norm(tau_n, axis=1)
     result = BatchResult(
-        tau_ext=column('tau_ext'), tau_n=tau_n, norm=np.linalg.norm(tau_n, axis=1),
+        tau_ext=column('tau_ext'), tau_n=tau_n, norm=norm,
         gain=np.full(count, np.nan), degraded=np.zeros(count, dtype=bool),
         threshold=np.full(count, float(threshold)),
-        collision=column('decision', bool) & ~column('fail_safe', bool))
+        collision=column('decision', bool) & ~column('fail_safe', bool),
+        statistic=norm)  # the node publishes ||tau_n||; a whitened statistic is not sent
     return recording, result

@@ -643,18 +643,24 @@ def read_topic_arrays(
                     for c in channels)):
         values = decode_scalars(payloads, np.dtype(BASE_DTYPES[desc[1][0]]), describe)
     if values is None:
-        decoded = []
-        for i, payload in enumerate(payloads):
-            channel = channels[int(which[i])]
-            assert channel.store is not None
-            try:
-                message = deserialize(channel.store, payload, msgtype)
-            except BagFormatError as err:
-                msg = f'{describe(i)}: {err}'
-                raise BagFormatError(msg) from err
-            decoded.append(attr(message, field))
-        values = to_array(decoded, desc, field, describe)
+        values = _decode_field(channels, which, payloads, msgtype, field, desc, describe)
     return TopicArrays(readonly(times[order].copy()), readonly(np.asarray(values)[order]))
+
+
+def _decode_field(channels: Sequence[Any], which: Any, payloads: Sequence[bytes], msgtype: str,
+                  field: str, desc: Any, describe: Any) -> Any:
+    """Return ``field`` of every message decoded with rosbags, as one array."""
+    decoded = []
+    for i, payload in enumerate(payloads):
+        channel = channels[int(which[i])]
+        assert channel.store is not None
+        try:
+            message = deserialize(channel.store, payload, msgtype)
+        except BagFormatError as err:
+            msg = f'{describe(i)}: {err}'
+            raise BagFormatError(msg) from err
+        decoded.append(attr(message, field))
+    return to_array(decoded, desc, field, describe)
 
 
 

@@ -438,7 +438,8 @@ def summarize(samples: Sequence[LiveSample], setup: DetectorSetup, *, expected: 
         samples, source=f'live {JOINT_STATES}', topic=JOINT_STATES,
         joint_names=build_model(cfg).joint_names, threshold=cfg.threshold,
         truth_topics=TRUTH_TOPICS)
-    found = analyze(recording, result, debounce_samples=cfg.debounce_samples)
+    found = analyze(recording, result, debounce_samples=cfg.debounce_samples,
+                    threshold=cfg.threshold)
     return {**out, **report.summarize(recording, found, setup), 'degraded_samples': None}
 
 
