@@ -53,7 +53,7 @@ def test_detection_quality_quick(tmp_path: Path) -> None:
     image = tmp_path / 'delay.png'
     data = run_script('detection_quality', tmp_path, '--plot', str(image))
     assert image.stat().st_size > 0
-    assert {'ours', 'residual', 'mo10', 'mo50'} == set(data['methods'])
+    assert {'ours', 'residual', 'mo10', 'mo50', 'ortho', 'whitened'} == set(data['methods'])
     blind = data['blind_spot']
     assert blind['relative_singular_value'] < 1e-9
     assert blind['paper_point_relative_singular_value'] > 1e-3
@@ -65,7 +65,10 @@ def test_detection_quality_quick(tmp_path: Path) -> None:
     assert any(d['detected'] for d in residual_blind)
     press = {a['method']: a for a in data['false_alarms']
              if a['group'] == 'manipulation' and a['calibration'] == 'free'}
-    assert press['ours']['manipulation_flagged'] == 0
+    for ours in ('ours', 'ortho', 'whitened'):  # the same null space: the press is ignored
+        assert press[ours]['manipulation_flagged'] == 0
+        assert all(d['detected'] == 0 for d in free
+                   if d['group'] == 'blind' and d['method'] == ours)
     assert press['residual']['manipulation_flagged'] > 0
     for row in data['detections']:
         assert row['detected'] <= row['events'] - row['masked']
@@ -76,7 +79,8 @@ def test_workspace_roc_quick(tmp_path: Path) -> None:
     image = tmp_path / 'roc.png'
     data = run_script('workspace_roc', tmp_path, '--plot', str(image))
     assert image.stat().st_size > 0
-    assert {'ours', 'ours_unguarded', 'residual', 'mo20'} == set(data['methods'])
+    assert {'ours', 'ours_unguarded', 'orthogonal', 'whitened', 'residual', 'mo20'} == set(
+        data['methods'])
     evaluation = data['evaluation']
     assert evaluation['pushes'] > 0 and evaluation['presses'] > 0
     assert data['calibration']['seed'] not in evaluation['seeds']
