@@ -38,8 +38,8 @@ from typing import Any
 from benchinfo import print_table
 from detection_quality import identified_config, load_average, save
 import numpy as np
-import yaml
 
+from nullspace_collision.detector_setup import write_ros_params
 from nullspace_collision.supervisor import Child, DomainLease, ros_environment
 
 NAME = 'latency'
@@ -55,9 +55,7 @@ WARMUP_S = 2.0
 DISCOVERY_TIMEOUT_S = 60.0
 def write_parameters(path: Path, threshold: float) -> Path:
     """Write the detector's parameters file (identified compensation) to ``path``."""
-    values = identified_config(threshold=threshold).to_parameters()
-    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': values}}), encoding='utf-8')
-    return path
+    return write_ros_params(identified_config(threshold=threshold), path, node_name='/**')
 
 
 def percentiles(values_us: np.ndarray) -> dict[str, float | None]:

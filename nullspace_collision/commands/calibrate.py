@@ -350,8 +350,9 @@ def run(*, bag: str, factor: float, quantile: float, params: str | None, config:
             # The threshold only holds with the compensation it was calibrated with.
             also = identified_overrides(params, relative_to=Path(write).resolve().parent)
         if statistic is not None:  # ... and with the statistic and covariance it was for
-            also.update({'statistic': cfg.statistic, 'projection': cfg.projection,
-                         'noise_covariance': list(cfg.noise_covariance)})
+            also.update({'statistic': cfg.statistic, 'projection': cfg.projection})
+            if cfg.noise_covariance:  # (ROS parameter files cannot hold an empty list)
+                also['noise_covariance'] = list(cfg.noise_covariance)
         values.update(also)
         write_parameters(write, values)
     if as_json:
