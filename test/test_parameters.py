@@ -35,3 +35,23 @@ def test_live_changes() -> None:
     refused = live_changes([Parameter('threshold', value=3.0),
                             Parameter('joint_names', value=['a'])])
     assert refused == 'joint_names is read-only: restart the node to change it'
+
+
+def test_an_empty_list_in_a_params_file_is_an_empty_list(tmp_path, ros_domain) -> None:
+    """``friction_viscous: []`` (no ROS type) reads as [] instead of failing the node's start."""
+    import rclpy
+    from rclpy.context import Context
+
+    from nullspace_collision.nodes.overrides import parameter_overrides
+
+    params = tmp_path / 'detector.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    friction_viscous: []\n    threshold: 3.0\n',
+                      encoding='utf-8')
+    context = Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(params)], context=context,
+               domain_id=ros_domain)
+    try:
+        values = parameter_overrides('detector', context=context)
+    finally:
+        context.try_shutdown()
+    assert values == {'friction_viscous': [], 'threshold': 3.0}

@@ -7,6 +7,7 @@ from typing import Any
 
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 __all__ = ['parameter_overrides']
 
@@ -16,16 +17,19 @@ def parameter_overrides(node_name: str, namespace: str | None = None,
     """Return the overrides (``-p``, ``--params-file``) for a node named ``node_name``.
 
     A short-lived node of that name collects them, so that ``__node`` remapping and per-node
-    sections of a params file apply; the caller's loader validates the values. Parameters
-    set to nothing are left out.
+    sections of a params file apply; the caller's loader validates the values. A parameter
+    given as an empty list (``task_directions: []``) has no ROS type; it comes back as ``[]``.
     """
+    # rclpy has no public way to list a node's overrides: declaring them automatically raises
+    # ValueError for an untyped one (an empty list), so they are read from the attribute rclpy
+    # fills from the ROS arguments before it declares anything.
     probe = Node(node_name, namespace=namespace, context=context,
                  start_parameter_services=False, enable_rosout=False,
                  allow_undeclared_parameters=True,
-                 automatically_declare_parameters_from_overrides=True)
+                 automatically_declare_parameters_from_overrides=False)
     try:
-        raw = probe.get_parameters_by_prefix('')
-        values = {name: getattr(p, 'value', p) for name, p in raw.items()}
+        raw = dict(probe._parameter_overrides)
     finally:
         probe.destroy_node()
-    return {k: v for k, v in values.items() if v is not None}
+    return {name: [] if param.type_ == Parameter.Type.NOT_SET else param.value
+            for name, param in raw.items()}
