@@ -16,11 +16,11 @@ import sys
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from nullspace_collision.nodes.detector_node import INPUT_QOS, OUTPUT_DEPTH
+from nullspace_collision.nodes.spinning import run_node
 
 NODE_NAME = 'relay'
 
@@ -43,15 +43,7 @@ class RelayNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the relay until interrupted; return the exit code."""
     rclpy.init(args=args)
-    node = RelayNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(RelayNode())
 
 
 if __name__ == '__main__':

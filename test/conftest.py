@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+import importlib.metadata
 import os
 from pathlib import Path
 
@@ -17,6 +18,15 @@ URDF = REPO / 'config' / 'xarm6.urdf'
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+
+def example_robot_urdf(filename: str) -> Path:
+    """Return a URDF installed by the ``example-robot-data`` distribution (no network)."""
+    dist = importlib.metadata.distribution('example-robot-data')
+    for entry in dist.files or ():
+        if entry.name == filename and entry.suffix == '.urdf':
+            return Path(str(dist.locate_file(entry)))
+    raise FileNotFoundError(f'{filename} is not among the files of example-robot-data')
 
 
 @pytest.fixture

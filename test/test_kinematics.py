@@ -10,9 +10,9 @@ path of the null-space projection with its closed-form gain (core/nullspace.py).
 from __future__ import annotations
 
 from functools import cache
-import importlib.metadata
 from pathlib import Path
 
+from conftest import example_robot_urdf
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -35,15 +35,6 @@ from nullspace_collision.exceptions import ConfigError, DimensionMismatch, Inval
 REPO = Path(__file__).resolve().parents[1]
 XARM6 = REPO / 'config' / 'xarm6.urdf'
 TOLERANCE = 1e-12
-
-
-def example_robot_urdf(filename: str) -> Path:
-    """Return a URDF installed by the ``example-robot-data`` distribution (no network)."""
-    dist = importlib.metadata.distribution('example-robot-data')
-    for entry in dist.files or ():
-        if entry.name == filename and entry.suffix == '.urdf':
-            return Path(str(dist.locate_file(entry)))
-    raise FileNotFoundError(f'{filename} is not among the files of example-robot-data')
 
 
 def _inertia(rng: np.random.Generator) -> pin.Inertia:

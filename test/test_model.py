@@ -4,9 +4,9 @@
 from __future__ import annotations
 
 from functools import cache
-import importlib.metadata
 from pathlib import Path
 
+from conftest import example_robot_urdf
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -48,15 +48,6 @@ XARM6_LIMITS = (
     (-6.28319, 6.28319), (-2.059, 2.0944), (-3.927, 0.19198),
     (-6.28319, 6.28319), (-1.69297, 3.14159), (-6.28319, 6.28319),
 )
-
-
-def example_robot_urdf(filename: str) -> Path:
-    """Return a URDF installed by the ``example-robot-data`` distribution (no network)."""
-    dist = importlib.metadata.distribution('example-robot-data')
-    for entry in dist.files or ():
-        if entry.name == filename and entry.suffix == '.urdf':
-            return Path(str(dist.locate_file(entry)))
-    raise FileNotFoundError(f'{filename} is not among the files of example-robot-data')
 
 
 @cache

@@ -4,9 +4,9 @@
 from __future__ import annotations
 
 from functools import cache
-import importlib.metadata
 from pathlib import Path
 
+from conftest import example_robot_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -31,15 +31,6 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: Configurations whose TCP Jacobian has a smaller singular value are rejected as near-singular.
 SIGMA_FLOOR = 0.03
-
-
-def example_robot_urdf(filename: str) -> Path:
-    """Return a URDF installed by the ``example-robot-data`` distribution (no network)."""
-    dist = importlib.metadata.distribution('example-robot-data')
-    for entry in dist.files or ():
-        if entry.name == filename and entry.suffix == '.urdf':
-            return Path(str(dist.locate_file(entry)))
-    raise FileNotFoundError(f'{filename} is not among the files of example-robot-data')
 
 
 @cache

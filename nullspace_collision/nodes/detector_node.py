@@ -72,7 +72,6 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -88,6 +87,7 @@ from .detector_status import DetectorDiagnostics
 from .input_health import WARN_HOLD, InputEvents, InputHealth
 from .parameters import declare_detector_parameters, live_changes, read_detector_config
 from .processing import OUTPUT_DEPTH, DetectorOutputs, SampleProcessor
+from .spinning import run_node
 from .startup import init_ros, params_file_problem
 
 __all__ = [
@@ -420,14 +420,7 @@ def main(args: list[str] | None = None) -> int:
         return 2
     if unknown:
         node.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(node)
 
 
 if __name__ == '__main__':

@@ -67,7 +67,6 @@ from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Int32
@@ -77,7 +76,7 @@ from ..sim import EPOCH_NS, SimSample, Simulator
 from ..values import is_number
 from .conversions import ns_to_stamp
 from .overrides import parameter_overrides
-from .spinning import spin_until
+from .spinning import run_node
 from .startup import init_ros
 
 __all__ = ['NODE_NAME', 'MockSettings', 'MockXarmNode', 'main', 'read_mock_settings']
@@ -423,16 +422,7 @@ def main(args: list[str] | None = None) -> int:
         return 2
     if unknown:
         node.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        spin_until(executor, lambda: node.finished)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(node, lambda: node.finished)
 
 
 if __name__ == '__main__':

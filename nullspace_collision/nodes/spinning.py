@@ -1,13 +1,15 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Spinning an executor until a node is done, safe against shutdown by a signal."""
+"""Spinning a node until it is done or interrupted, safe against shutdown by a signal."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-from rclpy.executors import Executor
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 
-__all__ = ['spin_until']
+__all__ = ['run_node', 'spin_until']
 
 
 def spin_until(executor: Executor, done: Callable[[], bool], period: float = 0.1) -> None:
@@ -30,3 +32,28 @@ def spin_until(executor: Executor, done: Callable[[], bool], period: float = 0.1
             if context.ok():
                 raise
             return
+
+
+def run_node(node: Node, done: Callable[[], bool] | None = None) -> int:
+    """Spin ``node`` until Ctrl-C or shutdown (or ``done()``), then destroy it; return 0.
+
+    The Jazzy ``main()`` shape: a signal or an external shutdown ends the spin quietly, and
+    the node is destroyed and rclpy shut down whatever happened.
+
+    Args:
+        node: the node, built on the default context.
+        done: stop once this returns true (None: spin until interrupted).
+    """
+    try:
+        if done is None:
+            rclpy.spin(node)
+        else:
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            spin_until(executor, done)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
