@@ -388,3 +388,35 @@ def test_bad_startup_parameter(ros_domain: int, param: str, words: tuple[str, ..
     for word in words:
         assert word in lines[0]
     assert 'Traceback' not in result.stderr + result.stdout
+
+
+def test_the_whitened_statistic_is_published_and_decides(start: Callable) -> None:
+    """With the whitened statistic ~/test_statistic is the core's Mahalanobis norm and decides."""
+    sigma = np.diag([0.6, 0.5, 0.4, 0.2, 0.2, 0.1]) ** 2 + 0.001
+    flat = '[' + ','.join(f'{v:.12g}' for v in sigma.ravel()) + ']'
+    params = ('threshold:=6.0', 'stale_timeout:=60.0', 'min_rate:=0.0',
+              'statistic:=whitened', 'projection:=orthogonal', f'noise_covariance:={flat}')
+    probe, proc = start(*params)
+    statistic: list[float] = []
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    sub = probe.node.create_subscription(Float64, '/detector/test_statistic',
+                                         lambda m: statistic.append(m.data), reliable)
+    probe.spin_until(lambda: sub.get_publisher_count() > 0, 'the ~/test_statistic publisher')
+    config = DetectorConfig.from_mapping({
+        'threshold': 6.0, 'stale_timeout': 60.0, 'min_rate': 0.0, 'statistic': 'whitened',
+        'projection': 'orthogonal', 'noise_covariance': sigma.ravel().tolist()})
+    rng = np.random.default_rng(2)
+    count = 20
+    q = Q0 + rng.normal(0.0, 0.2, (count, 6))
+    effort = quiet_effort(config, q) + rng.normal(0.0, 1.0, (count, 6))
+    stamps = [1_700_000_000_000_000_000 + k * 10_000_000 for k in range(count)]
+    for k in range(count):
+        probe.send(message(q[k], np.zeros(6), effort[k], stamps[k]))
+    probe.spin_until(lambda: len(statistic) >= count, 'the whitened statistic')
+    expected = build_pipeline(config).process(q, np.zeros((count, 6)), effort)
+    np.testing.assert_allclose(statistic, expected.statistic, rtol=1e-9)
+    np.testing.assert_allclose(probe.norm, expected.norm, atol=1e-9)
+    assert probe.collision == list(expected.collision)
+    assert probe.collision == list(expected.statistic > 6.0)
+    assert 0 < sum(probe.collision) < count
+    assert proc.poll() is None

@@ -13,6 +13,8 @@ every valid message, publishes with the message's ``header.stamp``:
   the input's ``header``, level OK, ERROR (collision) or STALE (fail-safe), for consumers that
   pair decisions with samples (published while it has a subscriber; see
   :class:`~nullspace_collision.nodes.processing.DetectorOutputs`);
+- ``~/test_statistic`` (std_msgs/Float64), only with ``statistic: whitened``: the whitened
+  statistic the threshold applies to (dimensionless);
 
 and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and on every change of state.
 Service ``~/reset`` (std_srvs/Trigger) clears the decision state.
@@ -177,7 +179,8 @@ class DetectorNode(Node):
         self._bounds = input_bounds(pipeline, config.plausibility_factor,
                                     config.position_margin)
         self._health = InputHealth(time.monotonic())
-        self._outputs = DetectorOutputs(self, pipeline.joint_names)
+        self._outputs = DetectorOutputs(self, pipeline.joint_names,
+                                        whitened=pipeline.projector.whitening is not None)
         self._processor = SampleProcessor(
             config, pipeline, JointStateReader(pipeline.joint_names, self._bounds),
             self._health, self._outputs, self.get_logger(), self._internal_error)

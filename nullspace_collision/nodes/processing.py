@@ -89,7 +89,9 @@ class DetectorOutputs:
     ``~/collision`` (Bool), ``~/null_space_torque_norm`` (Float64), ``~/null_space_torque`` and
     ``~/external_torque`` (JointState, values in ``effort``), all reliable; and
     ``~/collision_stamped``, the decision with the input's ``header``, for consumers that must
-    pair decisions with input samples.
+    pair decisions with input samples; with the whitened statistic also ``~/test_statistic``
+    (Float64, the Mahalanobis norm the threshold applies to, in the order of
+    ``~/null_space_torque_norm``; not published otherwise, where it would equal that norm).
 
     ``~/collision_stamped`` is a diagnostic_msgs/DiagnosticArray with one DiagnosticStatus:
     common_interfaces has no stamped Bool, and of its stamped messages this is the one whose
@@ -113,15 +115,19 @@ class DetectorOutputs:
     Args:
         node: the node that owns the publishers.
         joint_names: the joints of the torque messages.
+        whitened: the pipeline thresholds the whitened statistic (publish ``~/test_statistic``).
     """
 
-    def __init__(self, node: Node, joint_names: Sequence[str]) -> None:
+    def __init__(self, node: Node, joint_names: Sequence[str], whitened: bool = False) -> None:
         self.collision = node.create_publisher(Bool, '~/collision', OUTPUT_DEPTH)
         self.norm = node.create_publisher(Float64, '~/null_space_torque_norm', OUTPUT_DEPTH)
         self.tau_n = node.create_publisher(JointState, '~/null_space_torque', OUTPUT_DEPTH)
         self.tau_ext = node.create_publisher(JointState, '~/external_torque', OUTPUT_DEPTH)
         self.stamped = node.create_publisher(DiagnosticArray, '~/collision_stamped',
                                              OUTPUT_DEPTH)
+        self.statistic = node.create_publisher(Float64, '~/test_statistic', OUTPUT_DEPTH) \
+            if whitened else None
+        self._statistic = Float64()
         self._tau_n = JointStateWriter(joint_names)
         self._tau_ext = JointStateWriter(joint_names)
         self._bool = Bool()
@@ -138,7 +144,7 @@ class DetectorOutputs:
         self._stamped_wanted = self.stamped.get_subscription_count() > 0
 
     def publish(self, msg: JointState, collision: bool, norm: float, tau_n: np.ndarray,
-                tau_ext: np.ndarray, fail_safe: bool = False) -> None:
+                tau_ext: np.ndarray, fail_safe: bool = False, statistic: float = 0.0) -> None:
         """Publish one result, stamped and framed as the input ``msg``.
 
         Args:
@@ -149,6 +155,7 @@ class DetectorOutputs:
             tau_ext: the external torque [N·m].
             fail_safe: the input was stale when ``msg`` came: publish a collision whatever
                 the decision.
+            statistic: what the threshold applied to (published with the whitened one).
         """
         stamp = msg.header.stamp
         frame = msg.header.frame_id
@@ -156,6 +163,9 @@ class DetectorOutputs:
         self.collision.publish(self._bool)
         self._float.data = float(norm)
         self.norm.publish(self._float)
+        if self.statistic is not None:
+            self._statistic.data = float(statistic)
+            self.statistic.publish(self._statistic)
         self.tau_n.publish(self._tau_n.fill(stamp, tau_n, frame))
         self.tau_ext.publish(self._tau_ext.fill(stamp, tau_ext, frame))
         if self._stamped_wanted:
@@ -316,7 +326,7 @@ class SampleProcessor:
                 self._internal_error('a joint_states message', err)
             return False
         self.outputs.publish(msg, result.collision, result.norm, result.tau_n, result.tau_ext,
-                             fail_safe)
+                             fail_safe, result.statistic)
         self.last_result = result
         return True
 
@@ -329,7 +339,8 @@ class SampleProcessor:
             return False
         for k, (msg, _, _) in enumerate(run):
             self.outputs.publish(msg, bool(batch.collision[k]), float(batch.norm[k]),
-                                 batch.tau_n[k], batch.tau_ext[k], fail_safe)
+                                 batch.tau_n[k], batch.tau_ext[k], fail_safe,
+                                 float(batch.statistic[k]))
         last = len(run) - 1
         self.last_result = StepResult(
             tau_ext=batch.tau_ext[last], tau_n=batch.tau_n[last], norm=float(batch.norm[last]),
