@@ -638,3 +638,18 @@ def test_gravity_basis_of_the_simulated_hardware_is_the_urdfs(
     truth_model = simulated['truth'].model  # type: ignore[attr-defined]
     np.testing.assert_array_equal(GravityBasis.from_model(truth_model).base_columns,
                                   GravityBasis.from_model(model).base_columns)
+
+
+def test_friction_from_a_recording_of_normal_operation(tmp_path: Path) -> None:
+    """Friction needs no special motion: random point-to-point moves give S to 5 %."""
+    from nullspace_collision.sim import load_scenario
+
+    bag = tmp_path / 'free'
+    assert cli.main(['simulate', 'random_workspace_free', '--seed', '31', '--bag', str(bag),
+                     '--bag-truth', 'command,collision']) == 0
+    out = tmp_path / 'friction.yaml'
+    assert cli.main(['identify', '--friction', str(bag), '-o', str(out)]) == 0
+    fitted = load_compensation(out).friction
+    assert fitted is not None
+    truth = load_scenario('random_workspace_free').truth
+    np.testing.assert_allclose(fitted.s, truth.friction_s, rtol=0.05)
