@@ -11,6 +11,8 @@ direction, the simulated xArm 6's ``paper_u_cycle`` as input):
   pipeline computes it;
 * ``decision``: :meth:`CollisionDetector.update`;
 * ``step``: the whole :meth:`DetectionPipeline.step`;
+* ``step, orthogonal`` and ``step, whitened``: the same with ``projection: orthogonal`` and
+  with the whitened statistic (noise covariance of ``tau_ext`` over the run);
 
 beside the baselines' per-sample cost (direct residual decision, momentum observer step) and
 the batch engine :meth:`DetectionPipeline.process` per sample, for a whole run and for
@@ -33,6 +35,7 @@ from benchinfo import print_table
 from detection_quality import identified_config, load_average, save
 import numpy as np
 
+from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.baselines import MomentumObserver, ResidualThresholdDetector
 from nullspace_collision.sim import Simulator
@@ -94,6 +97,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     jac = model.jacobian(q)
     norms = np.linalg.norm(projector.torque(jac, tau), axis=-1)
     projectors = projector.projector(jac)
+    orthogonal = build_pipeline(config.with_changes({'projection': 'orthogonal'}), model)
+    whitened = build_pipeline(config.with_changes({
+        'statistic': 'whitened', 'projection': 'orthogonal',
+        'noise_covariance': noise_covariance(tau).ravel().tolist(), 'threshold': 6.0}), model)
     residual = ResidualThresholdDetector(np.full(model.n, 1.0))
     observer = MomentumObserver(model, 50.0)
 
@@ -104,13 +111,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         'gain': lambda k: np.linalg.svd(projectors[k], compute_uv=False)[0],
         'decision': lambda k: detector.update(float(norms[k])),
         'step': lambda k: pipeline.step(q[k], dq[k], effort[k]),
+        'step, orthogonal': lambda k: orthogonal.step(q[k], dq[k], effort[k]),
+        'step, whitened': lambda k: whitened.step(q[k], dq[k], effort[k]),
         'baseline residual decision': lambda k: residual.decide(tau[k]),
         'baseline momentum observer step': lambda k: observer.step(
             float(stamps[k]), q[k], dq[k], tau[k]),
     }
     results: dict[str, dict[str, float]] = {}
     resets: dict[str, Callable[[], Any]] = {'baseline momentum observer step': observer.reset,
-                                            'step': pipeline.reset, 'decision': detector.reset}
+                                            'step': pipeline.reset, 'decision': detector.reset,
+                                            'step, orthogonal': orthogonal.reset,
+                                            'step, whitened': whitened.reset}
     for name, call in stages.items():
         start = time.monotonic()
         results[name] = summary(time_calls(call, count, resets.get(name)))
