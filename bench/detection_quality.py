@@ -339,10 +339,7 @@ class Methods:
         jac = self.pipeline.task_jacobian(run.q)
         out = {}
         for name, proj in self.projectors.items():
-            tau_n = proj.torque(jac, tau_ext)
-            if proj.whitening is not None:
-                tau_n = tau_n @ proj.whitening.T
-            out[name] = np.linalg.norm(tau_n, axis=-1)
+            out[name] = proj.statistic(proj.torque(jac, tau_ext))
         return out
 
     def signals(self, run: SimRun, threshold: float) -> Signals:

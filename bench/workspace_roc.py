@@ -214,10 +214,7 @@ def projected(projection: str) -> Callable[[Signals], Channels]:
                                   projection=projection, noise_covariance=sigma)  # type: ignore[arg-type]
 
         def statistic(s: Signals) -> FloatArray:
-            tau_n = proj.torque(s.jacobian, s.tau_ext)
-            if proj.whitening is not None:
-                tau_n = tau_n @ proj.whitening.T
-            return np.asarray(np.linalg.norm(tau_n, axis=-1))
+            return proj.statistic(proj.torque(s.jacobian, s.tau_ext))
 
         return statistic
 

@@ -490,9 +490,8 @@ class DetectionPipeline:
         proj, gain = self._projector.projector_with_gain(self.task_jacobian(qa))
         tau_n = (proj @ tau_ext[..., None])[..., 0]
         norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
-        whitening = self._projector.whitening
-        statistic = norm if whitening is None else np.asarray(
-            np.linalg.norm((whitening @ tau_n[..., None])[..., 0], axis=-1))
+        statistic = norm if self._projector.whitening is None else \
+            self._projector.statistic(tau_n)
         return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
                                 gain=np.asarray(gain), statistic=statistic)
 

@@ -390,6 +390,16 @@ class NullSpaceProjector:
         """Return the noise gain ``||P||_2`` [-], shape (...); see :meth:`projector_with_gain`."""
         return self.projector_with_gain(jacobian)[1]
 
+    def statistic(self, tau_n: ArrayLike) -> FloatArray:
+        """Return what a threshold applies to for ``tau_n`` (..., n): the norm, shape (...).
+
+        ``||tau_n||`` [N·m], or for ``'whitened'`` the Mahalanobis norm ``||L^-1 tau_n||`` [-].
+        """
+        t = np.asarray(tau_n, dtype=float)
+        if self.whitening is not None:
+            t = t @ self.whitening.T
+        return np.asarray(np.linalg.norm(t, axis=-1))
+
     def torque(self, jacobian: ArrayLike, tau: ArrayLike) -> FloatArray:
         """Return ``tau_n = P tau`` [N·m], shape (..., n); leading axes broadcast."""
         jac = self._check_jacobian(jacobian)
