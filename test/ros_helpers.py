@@ -287,6 +287,16 @@ def open_context(domain: int) -> Context:
     return context
 
 
+def leased_context() -> Iterator[Context]:
+    """Yield a private Context on a leased domain, shut down at the end (for module fixtures)."""
+    for domain in leased_domain():
+        context = open_context(domain)
+        try:
+            yield context
+        finally:
+            context.try_shutdown()
+
+
 class StampClock:
     """Increasing test stamps [ns]: ``period`` apart, never reused within a module."""
 

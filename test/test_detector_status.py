@@ -13,7 +13,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from rclpy.context import Context
-from ros_helpers import ARM, Q0, arm_message, leased_domain, open_context, values
+from ros_helpers import ARM, Q0, arm_message, leased_context, values
 
 from nullspace_collision.config import DetectorConfig, build_pipeline
 from nullspace_collision.nodes.detector_node import DetectorNode
@@ -35,12 +35,7 @@ KEYS = {
 @pytest.fixture(scope='module')
 def context() -> Iterator[Context]:
     """Return a private Context on a leased domain of this module's own."""
-    for domain in leased_domain():
-        ctx = open_context(domain)
-        try:
-            yield ctx
-        finally:
-            ctx.try_shutdown()
+    yield from leased_context()
 
 
 @pytest.fixture

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 from rclpy.context import Context
-from ros_helpers import ARM, Q0, arm_message, leased_domain, open_context
+from ros_helpers import ARM, Q0, arm_message, leased_context
 from sensor_msgs.msg import JointState
 
 from nullspace_collision.config import DetectorConfig, build_pipeline
@@ -87,12 +87,7 @@ INFOS = st.one_of(
 @pytest.fixture(scope='module')
 def context() -> Iterator[Context]:
     """Return a private Context on a leased domain of this module's own."""
-    for domain in leased_domain():
-        ctx = open_context(domain)
-        try:
-            yield ctx
-        finally:
-            ctx.try_shutdown()
+    yield from leased_context()
 
 
 @pytest.fixture(scope='module', params=list(CONFIGS))
