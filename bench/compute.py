@@ -92,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run = Simulator('paper_u_cycle', seed=0).run()
     index = np.arange(count) % len(run)
     q, dq, effort = run.q[index], run.dq[index], run.effort[index]
-    stamps = run.t[0] + np.arange(count) / run.rate_hz
+    stamps = run.stamp_ns[0] + np.arange(count, dtype=np.int64) * round(1e9 / run.rate_hz)
     tau = estimator.estimate(q, dq, effort)
     jac = model.jacobian(q)
     norms = np.linalg.norm(projector.torque(jac, tau), axis=-1)
@@ -102,6 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         'statistic': 'whitened', 'projection': 'orthogonal',
         'noise_covariance': noise_covariance(tau).ravel().tolist(), 'threshold': 6.0}), model)
     residual = ResidualThresholdDetector(np.full(model.n, 1.0))
+    dynamic = build_pipeline(config.with_changes({'dynamics': 'momentum_observer'}), model)
     observer = MomentumObserver(model, 50.0)
 
     stages: dict[str, Callable[[int], Any]] = {
@@ -113,15 +114,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         'step': lambda k: pipeline.step(q[k], dq[k], effort[k]),
         'step, orthogonal': lambda k: orthogonal.step(q[k], dq[k], effort[k]),
         'step, whitened': lambda k: whitened.step(q[k], dq[k], effort[k]),
+        'step, momentum observer': lambda k: dynamic.step(q[k], dq[k], effort[k],
+                                                          int(stamps[k])),
         'baseline residual decision': lambda k: residual.decide(tau[k]),
         'baseline momentum observer step': lambda k: observer.step(
-            float(stamps[k]), q[k], dq[k], tau[k]),
+            int(stamps[k]), q[k], dq[k], tau[k]),
     }
     results: dict[str, dict[str, float]] = {}
     resets: dict[str, Callable[[], Any]] = {'baseline momentum observer step': observer.reset,
                                             'step': pipeline.reset, 'decision': detector.reset,
                                             'step, orthogonal': orthogonal.reset,
-                                            'step, whitened': whitened.reset}
+                                            'step, whitened': whitened.reset,
+                                            'step, momentum observer': dynamic.reset}
     for name, call in stages.items():
         start = time.monotonic()
         results[name] = summary(time_calls(call, count, resets.get(name)))

@@ -348,7 +348,7 @@ class Methods:
         self.pipeline.reset()
         batch = self.pipeline.process(run.q, run.dq, run.effort)
         scale = np.maximum(1.0, batch.gain / self.pipeline.gain_limit)
-        observers = {name: obs.run(run.t, run.q, run.dq, batch.tau_ext)
+        observers = {name: obs.run(run.stamp_ns, run.q, run.dq, batch.tau_ext)[0]
                      for name, obs in self.observers.items()}
         return Signals(norm=batch.norm, scale=scale, tau_ext=batch.tau_ext,
                        observers=observers, ours_flags=batch.collision,

@@ -224,7 +224,8 @@ def projected(projection: str) -> Callable[[Signals], Channels]:
 def observer(gain: float) -> Channels:
     """Return the channels of a momentum observer of ``gain`` [1/s] on ``tau_ext``."""
     def residual(s: Signals) -> FloatArray:
-        return MomentumObserver(s.pipeline.model, gain).run(s.t, s.q, s.dq, s.tau_ext)
+        stamps_ns = np.round(s.t * 1e9).astype(np.int64)
+        return MomentumObserver(s.pipeline.model, gain).run(stamps_ns, s.q, s.dq, s.tau_ext)[0]
 
     return residual
 

@@ -389,7 +389,8 @@ def run_engine(pipeline: DetectionPipeline, recording: Recording, *,
     for start in range(0, total, int(chunk)):
         stop = min(start + int(chunk), total)
         parts.append(pipeline.process(recording.q[start:stop], recording.dq[start:stop],
-                                      recording.effort[start:stop]))
+                                      recording.effort[start:stop],
+                                      recording.stamp_ns[start:stop]))
         if on_progress is not None:
             on_progress(stop, total)
     if len(parts) == 1:

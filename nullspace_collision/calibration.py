@@ -27,17 +27,21 @@ from typing import Any
 
 import numpy as np
 
-from .arrays import FloatArray
+from .arrays import BoolArray, FloatArray
 from .core.detector import PAPER_SAFETY_FACTOR, DetectionPipeline
 from .core.runs import true_runs
 from .exceptions import InvalidValue
 
 __all__ = ['CHI2_LEVEL', 'Calibration', 'calibration_from_norms', 'chi2_threshold',
-           'guarded_statistic', 'noise_covariance']
+           'guarded_statistic', 'noise_covariance', 'settled']
 
 
 #: Default per-sample false-alarm probability of the chi-square rule [-].
 CHI2_LEVEL = 1e-6
+
+#: Observer time constants after a contact before a sample counts as collision-free again
+#: (the residual of a contact decays as exp(-K t): 0.7 % of it is left after 5 of them).
+OBSERVER_SETTLING = 5.0
 
 
 @dataclass(frozen=True)
@@ -100,8 +104,8 @@ class Calibration:
         raise InvalidValue('rule', repr(rule), "'paper', 'quantile' or 'chi2'")
 
 
-def guarded_statistic(pipeline: DetectionPipeline, q: Any, dq: Any,
-                      effort: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+def guarded_statistic(pipeline: DetectionPipeline, q: Any, dq: Any, effort: Any,
+                      stamps_ns: Any = None) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Return the statistic as the threshold sees it, the projector gain and ``tau_ext``.
 
     Args:
@@ -109,14 +113,38 @@ def guarded_statistic(pipeline: DetectionPipeline, q: Any, dq: Any,
         q: positions [rad], (T, n).
         dq: velocities [rad/s], (T, n).
         effort: motor currents [A] or torques [N·m], (T, n).
+        stamps_ns: the stamps [ns], (T,); needed with a momentum observer, which then runs
+            over the samples as one recording (leave none out before: select after).
 
     Returns:
         ``statistic / max(1, gain / gain_limit)`` (T,), ``gain`` (T,) and ``tau_ext`` (T, n).
     """
-    torques = pipeline.torques(q, dq, effort)
+    torques = pipeline.torques(q, dq, effort, stamps_ns)
     gain = np.asarray(torques.gain, dtype=float)
     scale = np.maximum(1.0, gain / pipeline.gain_limit)
     return np.asarray(torques.statistic, dtype=float) / scale, gain, torques.tau_ext
+
+
+def settled(pipeline: DetectionPipeline, collision: Any, stamps_ns: Any) -> BoolArray:
+    """Return the samples that are free of contact *and* of its after-effect on the residual.
+
+    The quasi-static torque forgets a contact at once; a momentum observer's residual decays
+    over a few time constants after it. Samples within :data:`OBSERVER_SETTLING` time
+    constants after a collision sample are left out with it.
+
+    Args:
+        pipeline: the detector's pipeline.
+        collision: the ground-truth collision flag per sample, (T,).
+        stamps_ns: the stamps [ns], (T,), increasing.
+    """
+    hit = np.asarray(collision, dtype=bool)
+    if pipeline.observer is None or not hit.any():
+        return ~hit
+    settle_ns = OBSERVER_SETTLING / float(np.min(pipeline.observer.gain)) * 1e9
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    last = np.where(hit, stamps, np.iinfo(np.int64).min)
+    last_hit = np.maximum.accumulate(last)
+    return ~hit & ((stamps - last_hit) > settle_ns)
 
 
 def noise_covariance(tau_ext: Any) -> FloatArray:

@@ -32,6 +32,7 @@ import numpy as np
 from .arrays import FloatArray
 from .core.compensation import FrictionParameters, TorqueEstimator
 from .core.detector import CollisionDetector, DetectionPipeline
+from .core.dynamics import MomentumObserver
 from .core.model import RobotModel
 from .core.nullspace import NullSpaceProjector, task_space_metric
 from .exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
@@ -55,6 +56,7 @@ __all__ = [
     'HeldStderr',
     'ParameterSpec',
     'build_estimator',
+    'build_observer',
     'build_model',
     'build_pipeline',
     'check_value',
@@ -521,7 +523,21 @@ def build_pipeline(config: DetectorConfig, model: RobotModel | None = None) -> D
         raise InvalidValue('task_directions', list(config.task_directions), str(err)) from err
     detector = CollisionDetector(config.threshold, config.debounce_samples, config.latch)
     return DetectionPipeline(model, estimator, projector, detector,
-                             task_frame=config.task_frame, gain_limit=config.gain_limit)
+                             task_frame=config.task_frame, gain_limit=config.gain_limit,
+                             observer=build_observer(config, estimator))
+
+
+def build_observer(config: DetectorConfig, estimator: TorqueEstimator) -> MomentumObserver | None:
+    """Return the momentum observer of ``dynamics: momentum_observer`` (else None).
+
+    It uses the inertia of the estimator's model: the identified dynamics when the
+    parameters file has them, else the URDF's. A gap in the input longer than
+    ``stale_timeout`` restarts it.
+    """
+    if config.dynamics != 'momentum_observer':
+        return None
+    return MomentumObserver(estimator.model, config.observer_gain,
+                            max_gap=config.stale_timeout)
 
 
 def config_fields() -> tuple[str, ...]:

@@ -93,15 +93,16 @@ def calibrated_threshold(config: DetectorConfig, scenario: str = CALIBRATION_SCE
     Returns:
         ``threshold`` [N·m], ``max_norm`` [N·m], ``samples``, ``excluded``, ``seed``.
     """
-    from .calibration import calibration_from_norms, guarded_statistic
+    from .calibration import calibration_from_norms, guarded_statistic, settled
     from .config import build_pipeline
     from .sim import Simulator
 
     calibration_seed = seed + CALIBRATION_SEED_OFFSET
     run = Simulator(scenario, seed=calibration_seed, rate_hz=rate_hz).run()
-    free = ~run.collision
-    values, gain, _ = guarded_statistic(build_pipeline(config), run.q[free], run.dq[free],
-                                        run.effort[free])
+    pipeline = build_pipeline(config)
+    free = settled(pipeline, run.collision, run.stamp_ns)
+    values, gain, _ = (a[free] for a in guarded_statistic(pipeline, run.q, run.dq, run.effort,
+                                                          run.stamp_ns))
     cal = calibration_from_norms(run.t[free], values, factor=PAPER_SAFETY_FACTOR, gain=gain,
                                  excluded=int(np.count_nonzero(~free)))
     return {'threshold': float(cal.paper_threshold), 'max_norm': float(cal.max_norm),
@@ -111,7 +112,7 @@ def calibrated_threshold(config: DetectorConfig, scenario: str = CALIBRATION_SCE
 def detector_setup(config: str | Path | None = None, identified: str | Path | None = None,
                    threshold: float | str | None = None, *,
                    scenario: str = CALIBRATION_SCENARIO, rate_hz: float | None = None,
-                   seed: int = 0) -> DetectorSetup:
+                   seed: int = 0, changes: dict[str, Any] | None = None) -> DetectorSetup:
     """Return the detector parameters of a run against the mock (or a recording of it).
 
     Args:
@@ -125,6 +126,8 @@ def detector_setup(config: str | Path | None = None, identified: str | Path | No
         rate_hz: its rate [Hz] (None: the scenario's).
         seed: the monitored run's noise seed (calibration uses it plus
             :data:`CALIBRATION_SEED_OFFSET`).
+        changes: other parameters to set (``dynamics``, say); a threshold the file sets is
+            then no longer its own: ``'auto'`` unless ``threshold`` is given.
 
     Returns:
         The configuration and where it came from.
@@ -140,10 +143,13 @@ def detector_setup(config: str | Path | None = None, identified: str | Path | No
 
         cfg = cfg.with_changes(identified_overrides(identified))
         source += f' with the identified compensation {Path(identified).name}'
+    if changes:
+        cfg = cfg.with_changes(changes)
+        source += ' with ' + ', '.join(f'{k} {v}' for k, v in changes.items())
     if isinstance(threshold, int | float):
         cfg = cfg.with_changes({'threshold': float(threshold)})
         return DetectorSetup(cfg, source, '--threshold')
-    if threshold is None and identified is None and sets_threshold(path):
+    if threshold is None and identified is None and not changes and sets_threshold(path):
         return DetectorSetup(cfg, source, f'from {path.name}')
     cal = calibrated_threshold(cfg, scenario, rate_hz, seed)
     cfg = cfg.with_changes({'threshold': cal['threshold']})

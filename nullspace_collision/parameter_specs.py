@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from .core.detector import DEBOUNCE_RANGE, DEFAULT_GAIN_LIMIT, GAIN_LIMIT_RANGE, THRESHOLD_RANGE
+from .core.dynamics import DEFAULT_OBSERVER_GAIN
 from .values import NumberRange
 
 __all__ = [
@@ -88,6 +89,9 @@ class ParameterSpec:
         return _KIND_TYPES[self.kind]
 
 
+#: Observer gains accepted [1/s]: above 10^4 the lag is below a 1 kHz sample.
+OBSERVER_GAIN_RANGE = NumberRange(low=0.0, high=1.0e4, low_open=True, unit='1/s')
+
 #: The paper's limited task space: the tool presses along base y.
 PAPER_DIRECTIONS = (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
 #: The paper's threshold on the xArm 6: 1.2 x 6 N·m, the largest collision-free norm [N·m].
@@ -122,6 +126,15 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'covariance of tau_ext without contact, flattened n x n in joint_names order '
                   "(from calibrate); needed by statistic 'whitened'",
                   number=NumberRange(unit='N²·m²')),
+    ParameterSpec('dynamics', 'str', 'static',
+                  'what is projected: static (the paper: K_tau i - g - tau_f, quasi-static, '
+                  'so inertial torques look like contact at speed) or momentum_observer (the '
+                  'generalized momentum residual on M, C, g of the model, identified with '
+                  'identify --dynamics: no inertial torque, a lag of 1/observer_gain)',
+                  choices=('static', 'momentum_observer')),
+    ParameterSpec('observer_gain', 'float', DEFAULT_OBSERVER_GAIN,
+                  'momentum observer gain K (it follows contact with the time constant 1/K) '
+                  'for dynamics momentum_observer', number=OBSERVER_GAIN_RANGE),
     ParameterSpec('threshold', 'float', PAPER_THRESHOLD,
                   'collision threshold sigma on the statistic (paper: 1.2 x the largest '
                   'collision-free norm of tau_n [N*m]; whitened: dimensionless)', live=True,

@@ -53,6 +53,7 @@ from ..config import (
 from ..core.detector import PAPER_SAFETY_FACTOR, BatchResult
 from ..core.runs import true_runs
 from ..detector_setup import DetectorSetup, detector_setup
+from .options import add_dynamics_options, dynamics_options
 
 __all__ = [
     'analyze_bag',
@@ -258,7 +259,7 @@ def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
 def run(bag: str, *, config: str | None = None, params: str | None = None,
         threshold: float | None = None, topic: str | None = None, plot: str | None = None,
         as_json: bool = False, progress: bool | None = None,
-        out: TextIO | None = None) -> int:
+        out: TextIO | None = None, dynamics: dict[str, Any] | None = None) -> int:
     """Analyse ``bag`` and print the summary (text or JSON); return 0.
 
     Args:
@@ -271,13 +272,14 @@ def run(bag: str, *, config: str | None = None, params: str | None = None,
         as_json: print JSON instead of text.
         progress: show progress on stderr; None: when stderr is a terminal.
         out: the stream to print to (default stdout).
+        dynamics: ``dynamics`` and ``observer_gain`` to use instead of the file's.
 
     Raises:
         BagFormatError, ConfigError, InvalidValue: bad input (one line via the CLI).
     """
     stream = sys.stdout if out is None else out
     show = sys.stderr.isatty() if progress is None else progress
-    setup = detector_setup(config, identified=params, threshold=threshold)
+    setup = detector_setup(config, identified=params, threshold=threshold, changes=dynamics)
     recording, result, found = analyze_bag(bag, setup, topic=topic, progress=show)
     summary = summarize(bag, recording, found, setup)
     if plot is not None:
@@ -293,7 +295,7 @@ def command(args: argparse.Namespace) -> int:
     """Run ``analyze`` from parsed arguments."""
     return run(args.bag, config=args.config, params=args.params, threshold=args.threshold,
                topic=args.topic, plot=args.plot, as_json=bool(args.json),
-               progress=True if args.progress else None)
+               progress=True if args.progress else None, dynamics=dynamics_options(args))
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -319,6 +321,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                                                      'one, or the xArm\'s joint_states)')
     parser.add_argument('--plot', metavar='OUT.png',
                         help='draw ||tau_n|| (paper Fig. 7) and |tau_ext| (Fig. 8) to a PNG')
+    add_dynamics_options(parser)
     parser.add_argument('--json', action='store_true', help='print the summary as JSON')
     parser.add_argument('--progress', action='store_true',
                         help='show progress on stderr even when it is not a terminal')

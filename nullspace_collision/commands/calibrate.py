@@ -58,6 +58,7 @@ from ..calibration import (
     calibration_from_norms,
     guarded_statistic,
     noise_covariance,
+    settled,
 )
 from ..compensation_file import identified_overrides
 from ..config import DetectorConfig, build_model, build_pipeline, load_detector_config
@@ -65,6 +66,7 @@ from ..core.compensation import VelocityEstimator
 from ..core.detector import PAPER_SAFETY_FACTOR
 from ..core.model import RobotModel
 from ..exceptions import BagFormatError, ConfigError, InvalidValue
+from .options import add_dynamics_options, dynamics_options
 
 __all__ = [
     'calibrate',
@@ -124,7 +126,8 @@ def _whitened(cfg: DetectorConfig, model: RobotModel, tau_ext: FloatArray) -> De
 def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999,
               params: str | None = None, config: str | None = None, topic: str | None = None,
               use_ground_truth: bool = True, statistic: str | None = None,
-              chi2_level: float = CHI2_LEVEL) -> tuple[Calibration, DetectorConfig]:
+              chi2_level: float = CHI2_LEVEL,
+              dynamics: dict[str, Any] | None = None) -> tuple[Calibration, DetectorConfig]:
     """Compute the threshold rules over a collision-free bag.
 
     Args:
@@ -141,6 +144,7 @@ def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile:
             the whitened statistic (adds the chi-square rule); ``'norm'`` the norm; None the
             configuration's own.
         chi2_level: the chi-square rule's per-sample false-alarm probability.
+        dynamics: ``dynamics`` and ``observer_gain`` to use instead of the configuration's.
 
     Returns:
         The calibration and the detector configuration used (with the estimated covariance
@@ -149,6 +153,8 @@ def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile:
     from ..bag.reader import read_joint_states
 
     cfg = _config(params, config, None)
+    if dynamics:
+        cfg = cfg.with_changes(dynamics)
     if statistic == 'norm' and cfg.statistic != 'norm':
         cfg = cfg.with_changes({'statistic': 'norm', 'noise_covariance': []})
     model: RobotModel = build_model(cfg)
@@ -172,12 +178,14 @@ def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile:
     if use_ground_truth:
         truth = _ground_truth_collision(Path(bag), arrays.stamp_ns, arrays.log_time_ns)
         if truth is not None:
-            keep = ~truth
-    values, gain, tau_ext = guarded_statistic(pipeline, q[keep], dq[keep], effort[keep])
+            keep = settled(pipeline, truth, arrays.stamp_ns)
+    values, gain, tau_ext = (a[keep] for a in guarded_statistic(pipeline, q, dq, effort,
+                                                                arrays.stamp_ns))
     if statistic == 'whitened':
         cfg = _whitened(cfg, model, tau_ext)
         pipeline = build_pipeline(cfg, model)
-        values, gain, _ = guarded_statistic(pipeline, q[keep], dq[keep], effort[keep])
+        values, gain, _ = (a[keep] for a in guarded_statistic(pipeline, q, dq, effort,
+                                                              arrays.stamp_ns))
     dof = model.n - pipeline.projector.task_rank if cfg.statistic == 'whitened' else None
     t = (arrays.stamp_ns[keep] - arrays.stamp_ns[0]) * 1e-9
     result = calibration_from_norms(t, values, factor=factor, quantile=quantile, gain=gain,
@@ -198,7 +206,8 @@ def format_calibration(cal: Calibration, cfg: DetectorConfig, bag: str, rule: st
         f'calibrate {Path(bag).name}: {cal.samples} collision-free samples over '
         f'{cal.duration:.1f} s' + (f' ({cal.excluded} ground-truth collision samples left out)'
                                   if cal.excluded else ''),
-        f'  compensation: gravity {gravity}, effort {cfg.effort_unit}; task directions '
+        f'  compensation: gravity {gravity}, effort {cfg.effort_unit}, dynamics '
+        f'{cfg.dynamics}; task directions '
         f'{list(cfg.task_directions) or "full task space"} ({cfg.task_frame} frame)',
         f'  {name} (over the conditioning guard): mean {cal.mean_norm:.3f}{unit}, '
         f'{cal.quantile * 100:g}th percentile {cal.quantile_norm:.3f}{unit}, max '
@@ -333,13 +342,13 @@ def write_threshold(path: str | Path, value: float) -> float:
 def run(*, bag: str, factor: float, quantile: float, params: str | None, config: str | None,
         write: str | None, rule: str, topic: str | None, use_ground_truth: bool,
         as_json: bool, out: TextIO | None = None, statistic: str | None = None,
-        chi2_level: float = CHI2_LEVEL) -> int:
+        chi2_level: float = CHI2_LEVEL, dynamics: dict[str, Any] | None = None) -> int:
     """Calibrate, print the rules and write the chosen one on request; return 0."""
     stream = sys.stdout if out is None else out
     cfg_source = config or (write if write is not None and Path(write).is_file() else None)
     cal, cfg = calibrate(bag, factor=factor, quantile=quantile, params=params,
                          config=cfg_source, topic=topic, use_ground_truth=use_ground_truth,
-                         statistic=statistic, chi2_level=chi2_level)
+                         statistic=statistic, chi2_level=chi2_level, dynamics=dynamics)
     chosen = cal.threshold(rule)
     written = None
     also: dict[str, Any] = {}
@@ -349,6 +358,7 @@ def run(*, bag: str, factor: float, quantile: float, params: str | None, config:
         if params is not None:
             # The threshold only holds with the compensation it was calibrated with.
             also = identified_overrides(params, relative_to=Path(write).resolve().parent)
+        also.update(dynamics or {})  # ... with the dynamics it was calibrated with
         if statistic is not None:  # ... and with the statistic and covariance it was for
             also.update({'statistic': cfg.statistic, 'projection': cfg.projection})
             if cfg.noise_covariance:  # (ROS parameter files cannot hold an empty list)
@@ -376,7 +386,8 @@ def command(args: argparse.Namespace) -> int:
     return run(bag=args.bag, factor=args.factor, quantile=args.quantile, params=args.params,
                config=args.config, write=args.write, rule=args.rule, topic=args.topic,
                use_ground_truth=not args.keep_collisions, as_json=bool(args.json),
-               statistic=args.statistic, chi2_level=args.chi2_level)
+               statistic=args.statistic, chi2_level=args.chi2_level,
+               dynamics=dynamics_options(args))
 
 
 def register(subparsers: Any) -> None:
@@ -419,5 +430,6 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--keep-collisions', action='store_true',
                         help='do not leave out samples the bag\'s ground truth marks as '
                              'collisions')
+    add_dynamics_options(parser)
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
     parser.set_defaults(func=command)

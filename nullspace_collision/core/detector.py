@@ -12,6 +12,13 @@ live ``detector`` node and the offline analysis share: :meth:`DetectionPipeline.
 one sample, :meth:`DetectionPipeline.process` a batch with a leading time axis, and both give
 the same numbers.
 
+Dynamics. The torque above is quasi-static, as in the paper: at speed the inertial torque
+:math:`M\ddot q + C\dot q` stays in it. With a
+:class:`~nullspace_collision.core.dynamics.MomentumObserver` (``dynamics:
+momentum_observer``) the pipeline projects the observer's residual ``r`` instead, which
+holds the external torque only (through a first-order lag); ``tau_ext`` of the results is
+then ``r``. The observer needs each sample's stamp.
+
 Conditioning guard. The projector's noise gain :math:`g = \|P\|_2` bounds how much a torque
 error (imperfect gravity or friction compensation) can grow in :math:`\tau_n`; near a
 singularity of :math:`J` an oblique projector's gain grows without bound, and so would the
@@ -39,6 +46,7 @@ from ..arrays import BoolArray, FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
 from ..values import NumberRange
 from .compensation import TorqueEstimator
+from .dynamics import MomentumObserver, ObserverState
 from .model import RobotModel
 from .nullspace import NullSpaceProjector
 
@@ -55,10 +63,12 @@ __all__ = [
     'DetectorState',
     'NullSpaceTorques',
     'StepResult',
+    'Dynamics',
     'TaskFrame',
 ]
 
 TaskFrame = Literal['base', 'tool']
+Dynamics = Literal['static', 'momentum_observer']
 
 #: Projector gain above which a sample is degraded (typical xArm 6 working postures, tool
 #: pointing down, have gains of 1.3 to 3 for one or two task directions).
@@ -278,7 +288,8 @@ class NullSpaceTorques:
     """The torques of one sample or a batch, before any decision.
 
     Attributes:
-        tau_ext: external joint torque [N·m], shape (..., n), in model joint order.
+        tau_ext: external joint torque [N·m], shape (..., n), in model joint order (with a
+            momentum observer: its residual ``r``).
         tau_n: null-space torque [N·m], shape (..., n).
         norm: ``||tau_n||`` [N·m], shape (...).
         gain: projector noise gain ``||P||_2`` [-], shape (...).
@@ -365,6 +376,8 @@ class DetectionPipeline:
         detector: the decision.
         task_frame: ``'base'`` (directions in base-aligned axes) or ``'tool'`` (TCP axes).
         gain_limit: projector gain above which a sample is degraded and the threshold scaled.
+        observer: a momentum observer on the joints of ``model`` (its residual replaces
+            ``tau_ext``), or None for the paper's quasi-static torque.
 
     Raises:
         DimensionMismatch: the estimator or projector does not match the model.
@@ -380,6 +393,7 @@ class DetectionPipeline:
         *,
         task_frame: TaskFrame = 'base',
         gain_limit: float = DEFAULT_GAIN_LIMIT,
+        observer: MomentumObserver | None = None,
     ) -> None:
         if estimator.model.n != model.n or estimator.model.joint_names != model.joint_names:
             raise DimensionMismatch('estimator', f'joints {model.joint_names}',
@@ -393,6 +407,10 @@ class DetectionPipeline:
         self._projector = self._check_projector(projector)
         self._gain_limit = _check_gain_limit(gain_limit)
         self.n = model.n
+        if observer is not None and observer.model.joint_names != model.joint_names:
+            raise DimensionMismatch('observer', f'joints {model.joint_names}',
+                                    observer.model.joint_names)
+        self.observer = observer
 
     def _check_projector(self, projector: NullSpaceProjector) -> NullSpaceProjector:
         if (projector.task_dim, projector.joints) != (6, self.model.n):
@@ -436,9 +454,16 @@ class DetectionPipeline:
     def gain_limit(self, value: float) -> None:
         self._gain_limit = _check_gain_limit(value)
 
+    @property
+    def dynamics(self) -> Dynamics:
+        """``'momentum_observer'`` when the observer's residual is projected, else ``'static'``."""
+        return 'static' if self.observer is None else 'momentum_observer'
+
     def reset(self) -> None:
-        """Reset the decision (debounce count and latched collision)."""
+        """Reset the decision (debounce count and latched collision) and the observer."""
         self.detector.reset()
+        if self.observer is not None:
+            self.observer.reset()
 
     # -- maths -----------------------------------------------------------------------------
     def _inputs(
@@ -469,39 +494,63 @@ class DetectionPipeline:
         rot_t = np.swapaxes(self.model.tcp_pose(q)[..., :3, :3], -1, -2)
         return np.concatenate([rot_t @ jac[..., :3, :], rot_t @ jac[..., 3:, :]], axis=-2)
 
-    def torques(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike) -> NullSpaceTorques:
+    def torques(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
+                stamps_ns: ArrayLike | None = None) -> NullSpaceTorques:
         """Return ``tau_ext``, ``tau_n``, its norm and the gain; no decision, no state change.
 
         Args:
-            q: joint positions [rad], (..., n), model joint order.
+            q: joint positions [rad], (..., n), model joint order; with an observer (T, n)
+                in time order, continuing from the observer's state.
             dq: joint velocities [rad/s], (..., n).
             effort: motor currents [A] or joint torques [N·m] (the estimator's
                 ``effort_unit``), (..., n).
+            stamps_ns: the samples' stamps [ns], (T,); needed with an observer only.
 
         Returns:
             :class:`NullSpaceTorques` with the leading shape of the inputs.
 
         Raises:
             DimensionMismatch: shapes differ or do not end in n.
-            InvalidValue: a non-finite input.
+            InvalidValue: a non-finite input, or no stamps with an observer.
         """
+        return self._torques(q, dq, effort, stamps_ns)[0]
+
+    def _torques(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
+                 stamps_ns: ArrayLike | None) -> tuple[NullSpaceTorques, ObserverState | None]:
+        """Return :meth:`torques` and the observer's state after the last sample (or None)."""
         qa, dqa, ea = self._inputs(q, dq, effort)
         tau_ext = self.estimator.estimate(qa, dqa, ea)
+        state = None
+        if self.observer is not None:
+            if stamps_ns is None:
+                raise InvalidValue('stamp', 'missing',
+                                   "each sample's stamp [ns] with dynamics 'momentum_observer'")
+            if qa.ndim == 1:
+                state = self.observer.advance(int(np.asarray(stamps_ns).reshape(-1)[0]), qa,
+                                              dqa, tau_ext, self.observer.state)
+                tau_ext = state.residual.copy()
+            elif qa.ndim == 2:
+                tau_ext, state = self.observer.run(stamps_ns, qa, dqa, tau_ext,
+                                                   state=self.observer.state)
+            else:
+                raise DimensionMismatch('q', f'(T, {self.n}) or ({self.n},)', qa.shape)
         proj, gain = self._projector.projector_with_gain(self.task_jacobian(qa))
         tau_n = (proj @ tau_ext[..., None])[..., 0]
         norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
         statistic = norm if self._projector.whitening is None else \
             self._projector.statistic(tau_n)
         return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
-                                gain=np.asarray(gain), statistic=statistic)
+                                gain=np.asarray(gain), statistic=statistic), state
 
-    def step(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike) -> StepResult:
-        """Process one sample and update the decision.
+    def step(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
+             stamp_ns: int | None = None) -> StepResult:
+        """Process one sample and update the decision (and the observer).
 
         Args:
             q: joint positions [rad], (n,), model joint order.
             dq: joint velocities [rad/s], (n,).
             effort: motor currents [A] or joint torques [N·m], (n,).
+            stamp_ns: the sample's stamp [ns]; needed with an observer only.
 
         Returns:
             :class:`StepResult`; the same numbers as :meth:`process` on that sample.
@@ -512,23 +561,27 @@ class DetectionPipeline:
         """
         if np.ndim(q) != 1:
             raise DimensionMismatch('q', f'({self.n},)', np.shape(q))
-        t = self.torques(q, dq, effort)
+        t, state = self._torques(q, dq, effort, stamp_ns)
         gain = float(t.gain)
         scale = max(1.0, gain / self._gain_limit)
         statistic = float(t.statistic)
         collision = self.detector.update(statistic, scale)
+        if self.observer is not None and state is not None:
+            self.observer.state = state
         return StepResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=float(t.norm), gain=gain,
                           degraded=gain > self._gain_limit,
                           threshold=self.detector.threshold * scale, collision=collision,
                           statistic=statistic)
 
-    def process(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike) -> BatchResult:
+    def process(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
+                stamps_ns: ArrayLike | None = None) -> BatchResult:
         """Process T samples in time order and update the decision, as T calls of :meth:`step`.
 
         Args:
             q: joint positions [rad], (T, n) (a single (n,) sample counts as T = 1).
             dq: joint velocities [rad/s], (T, n).
             effort: motor currents [A] or joint torques [N·m], (T, n).
+            stamps_ns: the samples' stamps [ns], (T,); needed with an observer only.
 
         Returns:
             :class:`BatchResult` with a leading time axis T.
@@ -541,11 +594,15 @@ class DetectionPipeline:
         if qa.ndim == 1:
             qa, dq, effort = qa[None], np.asarray(dq, dtype=float)[None], \
                 np.asarray(effort, dtype=float)[None]
+            if stamps_ns is not None:
+                stamps_ns = np.atleast_1d(np.asarray(stamps_ns))
         if qa.ndim != 2:
             raise DimensionMismatch('q', f'(T, {self.n})', qa.shape)
-        t = self.torques(qa, dq, effort)
+        t, state = self._torques(qa, dq, effort, stamps_ns)
         scale = np.maximum(1.0, t.gain / self._gain_limit)
         collision = self.detector.run(t.statistic, scale)
+        if self.observer is not None and state is not None:
+            self.observer.state = state
         return BatchResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=t.norm, gain=t.gain,
                            degraded=t.gain > self._gain_limit,
                            threshold=self.detector.threshold * scale, collision=collision,

@@ -400,6 +400,8 @@ class DetectorNode(Node):
             pipeline.projector = projector
         self._processor.config = config
         if config.stale_timeout != old.stale_timeout:
+            if pipeline.observer is not None:
+                pipeline.observer.max_gap = config.stale_timeout
             self._watchdog.timer_period_ns = int(self._watchdog_period() * 1e9)
             self._watchdog.reset()
         self.get_logger().info(f'parameters changed: {changes}')

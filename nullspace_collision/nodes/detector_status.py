@@ -131,6 +131,11 @@ class DetectorDiagnostics:
         stat.add('latch', yes_no(cfg.latch))
         stat.add('task_directions', str(list(cfg.task_directions)))
         stat.add('task_frame', cfg.task_frame)
+        stat.add('dynamics', cfg.dynamics)
+        observer = self._processor.pipeline.observer
+        if observer is not None:
+            stat.add('observer_gain [1/s]', f'{cfg.observer_gain:g}')
+            stat.add('observer restarts', str(observer.state.restarts))
 
     def input_rate(self, stat: TaskStatus) -> None:
         """WARN while the input rate is below ``min_rate``."""

@@ -267,8 +267,14 @@ class SampleProcessor:
         self._flush(run, start)
 
     def reject(self, reason: str, field: str = '') -> None:
-        """Count a refused message and, with ``fail_safe``, publish a collision."""
+        """Count a refused message and, with ``fail_safe``, publish a collision.
+
+        A momentum observer starts again from zero: the refused sample leaves a hole in the
+        integral of the momentum balance.
+        """
         self.health.reject(reason, field)
+        if self.pipeline.observer is not None:
+            self.pipeline.observer.reset()
         if self.config.fail_safe:
             self.outputs.fail_safe()
 
@@ -277,12 +283,12 @@ class SampleProcessor:
         if sample.dq is not None:
             self.velocity_source = 'joint_states'
             return sample.dq
-        if not self.config.friction_compensation:
-            self.velocity_source = 'not used (no friction compensation)'
+        if not self.config.friction_compensation and self.pipeline.observer is None:
+            self.velocity_source = 'not used (no friction compensation, static dynamics)'
             return self._zeros
         if self.velocity_source != 'estimated from positions':
             self._logger.info('joint_states carry no velocity: estimating it from the '
-                              'positions for the friction compensation',
+                              'positions for the friction compensation and the observer',
                               throttle_duration_sec=10.0)
         self.velocity_source = 'estimated from positions'
         self.estimated_velocity += 1
@@ -318,7 +324,7 @@ class SampleProcessor:
         msg, sample, dq = item
         try:
             # read() was asked for efforts (require_effort), so they are there.
-            result = self.pipeline.step(sample.q, dq, sample.effort)
+            result = self.pipeline.step(sample.q, dq, sample.effort, sample.stamp_ns)
         except Exception as err:  # a bad value must not stop the monitoring
             if isinstance(err, NullspaceCollisionError):
                 self.reject(str(err), getattr(err, 'field', ''))
@@ -334,7 +340,8 @@ class SampleProcessor:
         try:
             batch = self.pipeline.process(
                 np.array([s.q for _, s, _ in run]), np.array([dq for _, _, dq in run]),
-                np.array([s.effort for _, s, _ in run]))
+                np.array([s.effort for _, s, _ in run]),
+                np.array([s.stamp_ns for _, s, _ in run], dtype=np.int64))
         except Exception:  # the caller retries one sample at a time
             return False
         for k, (msg, _, _) in enumerate(run):

@@ -1,0 +1,33 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Options several commands share, declared once."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+__all__ = ['add_dynamics_options', 'dynamics_options']
+
+
+def dynamics_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the parameter changes ``--dynamics`` and ``--observer-gain`` ask for.
+
+    Empty when neither is given: the configuration's own values hold.
+    """
+    out: dict[str, Any] = {}
+    if getattr(args, 'dynamics', None) is not None:
+        out['dynamics'] = args.dynamics
+    if getattr(args, 'observer_gain', None) is not None:
+        out['observer_gain'] = args.observer_gain
+    return out
+
+
+def add_dynamics_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--dynamics`` and ``--observer-gain`` (the detector parameters of those names)."""
+    parser.add_argument('--dynamics', choices=('static', 'momentum_observer'), default=None,
+                        help="static (the paper's quasi-static torque) or momentum_observer "
+                        '(the residual without inertial torques; for arms that move fast); '
+                        "default: the configuration's")
+    parser.add_argument('--observer-gain', type=float, metavar='K', default=None,
+                        help="momentum observer gain [1/s] (default: the configuration's)")
+
