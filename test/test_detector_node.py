@@ -220,12 +220,14 @@ def quiet_effort(config: DetectorConfig, q: np.ndarray) -> np.ndarray:
 Q0 = np.array([0.3, -0.4, -0.9, 0.1, 1.2, 0.2])
 
 
-def test_outputs_equal_the_core(start: Callable) -> None:
+@pytest.mark.parametrize('dynamics', ['static', 'momentum_observer'])
+def test_outputs_equal_the_core(start: Callable, dynamics: str) -> None:
     """Every output equals the core pipeline's on the same samples, to 1e-9."""
-    params = ('threshold:=3.0', 'stale_timeout:=60.0', 'min_rate:=0.0')
+    params = ('threshold:=3.0', 'stale_timeout:=60.0', 'min_rate:=0.0',
+              f'dynamics:={dynamics}')
     probe, proc = start(*params)
     config = DetectorConfig.from_mapping({'threshold': 3.0, 'stale_timeout': 60.0,
-                                          'min_rate': 0.0})
+                                          'min_rate': 0.0, 'dynamics': dynamics})
     rng = np.random.default_rng(1)
     count = 30
     q = Q0 + rng.normal(0.0, 0.2, (count, 6))
@@ -234,7 +236,7 @@ def test_outputs_equal_the_core(start: Callable) -> None:
     stamps = [1_700_000_000_000_000_000 + k * 10_000_000 for k in range(count)]
     for k in range(count):
         probe.send(message(q[k], dq[k], effort[k], stamps[k]))
-    expected = build_pipeline(config).process(q, dq, effort)
+    expected = build_pipeline(config).process(q, dq, effort, np.array(stamps))
     assert [stamp_to_ns(m.header.stamp) for m in probe.tau_n] == stamps
     assert [list(m.name) for m in probe.tau_n] == [list(ARM)] * count
     assert all(m.header.frame_id == 'base' for m in probe.tau_ext)
@@ -253,6 +255,9 @@ def test_outputs_equal_the_core(start: Callable) -> None:
     probe.spin_until(lambda: any(values(s).get('messages processed') == str(count)
                                  for s in probe.diagnostics), 'diagnostics with the count')
     last = values(probe.diagnostics[-1])
+    every = {k: v for status in probe.diagnostics for k, v in values(status).items()}
+    assert every['dynamics'] == dynamics
+    assert ('observer restarts' in every) == (dynamics == 'momentum_observer')
     assert float(last['processing p50 [us]']) > 0.0
     assert float(last['processing p99 [us]']) >= float(last['processing p50 [us]'])
     assert proc.poll() is None
@@ -368,6 +373,39 @@ def test_bad_messages_are_diagnosed_and_dropped(start: Callable) -> None:
         assert probe.collision[-1] is False
         probe.spin_until(lambda: probe.diagnostics[-1].level == OK, 'recovery to OK')
     assert int(values(probe.diagnostics[-1])['messages invalid']) >= 3
+    assert proc.poll() is None
+
+
+def test_the_observer_starts_again_after_a_bad_message_or_a_gap(start: Callable) -> None:
+    """With the observer, a refused message and a gap over stale_timeout restart it at r = 0."""
+    probe, proc = start('stale_timeout:=0.5', 'min_rate:=0.0', 'fail_safe:=false',
+                        'dynamics:=momentum_observer')
+    config = DetectorConfig.default()
+    push = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])  # a standing contact torque [N·m]
+    stamp = 1_700_000_000_000_000_000
+
+    def send(count: int) -> list[np.ndarray]:
+        nonlocal stamp
+        first = len(probe.tau_ext)
+        for _ in range(count):
+            stamp += 10_000_000
+            probe.send(message(Q0, np.zeros(6), quiet_effort(config, Q0) + push, stamp))
+        return [np.array(m.effort) for m in probe.tau_ext[first:]]
+
+    settled_r = send(30)
+    np.testing.assert_array_equal(settled_r[0], 0.0)  # the first sample starts the observer
+    np.testing.assert_allclose(settled_r[-1], push, atol=1e-3)
+    nan = message(Q0, np.zeros(6), quiet_effort(config, Q0), stamp + 5_000_000)
+    nan.position[0] = float('nan')
+    probe.send_invalid(nan, 'finite')
+    after_bad = send(3)
+    np.testing.assert_array_equal(after_bad[0], 0.0)
+    assert 0.0 < after_bad[2][2] < push[2]
+    stamp += 2_000_000_000  # the input stopped for 2 s
+    after_gap = send(1)
+    np.testing.assert_array_equal(after_gap[0], 0.0)
+    probe.spin_until(lambda: any(values(d).get('observer restarts') == '3'
+                                 for d in probe.diagnostics), 'three observer restarts')
     assert proc.poll() is None
 
 

@@ -102,7 +102,10 @@ def test_the_observer_restarts_after_a_gap_and_on_reset() -> None:
     np.testing.assert_array_equal(result.tau_ext[[0, 100]], 0.0)
     assert pipeline.observer.state.restarts == 2
     pipeline.reset()
-    assert pipeline.observer.state.restarts == 0 and pipeline.observer.state.stamp_ns is None
+    assert pipeline.observer.state.stamp_ns is None
+    again = pipeline.process(run.q[:3], run.dq[:3], run.effort[:3], run.stamp_ns[:3])
+    np.testing.assert_array_equal(again.tau_ext[0], 0.0)
+    assert pipeline.observer.state.restarts == 3
 
 
 def test_the_observer_needs_stamps() -> None:

@@ -127,8 +127,12 @@ class MomentumObserver:
         return self.state.residual.copy()
 
     def reset(self) -> None:
-        """Forget the past: the next sample starts a new integration from ``r = 0``."""
-        self.state = ObserverState(np.zeros(self.model.n))
+        """Forget the past: the next sample starts a new integration from ``r = 0``.
+
+        The count of restarts is kept (it counts every start, the diagnostics show it).
+        """
+        restarts = self.state.restarts if hasattr(self, 'state') else 0
+        self.state = ObserverState(np.zeros(self.model.n), restarts=restarts)
 
     def _check(self, stamps_ns: ArrayLike, q: ArrayLike, dq: ArrayLike,
                tau_s: ArrayLike) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
