@@ -94,7 +94,7 @@ class MomentumObserver:
         self.model = model
         self.gain = gain
         self.max_gap = max_gap
-        self.reset()
+        self.state = ObserverState(np.zeros(model.n))
 
     @property
     def max_gap(self) -> float:
@@ -131,8 +131,7 @@ class MomentumObserver:
 
         The count of restarts is kept (it counts every start, the diagnostics show it).
         """
-        restarts = self.state.restarts if hasattr(self, 'state') else 0
-        self.state = ObserverState(np.zeros(self.model.n), restarts=restarts)
+        self.state = ObserverState(np.zeros(self.model.n), restarts=self.state.restarts)
 
     def _check(self, stamps_ns: ArrayLike, q: ArrayLike, dq: ArrayLike,
                tau_s: ArrayLike) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
