@@ -9,9 +9,10 @@ the kinematics of the URDF they were derived for). The detector node (through
 :func:`load_compensation`; :meth:`CompensationParameters.estimator` turns it into the
 :class:`~nullspace_collision.core.compensation.TorqueEstimator` the detector uses.
 
-Format, version 1 (SI units; unknown keys are refused)::
+Format, version 2 (SI units; unknown keys are refused; version 1 is version 2 without the
+``dynamics`` section, and still loads)::
 
-    format_version: 1
+    format_version: 2
     robot:
       urdf: xarm6.urdf                  # file name of the URDF, informative
       kinematics_sha256: 3f2a...        # joint types, axes and placements (see below)
@@ -30,6 +31,17 @@ Format, version 1 (SI units; unknown keys are refused)::
       combination: [[...], ...]         # theta_b = pi_b + combination @ pi_d
       parameters: [...]                 # theta_b [kg·m]
       names: [...]                      # informative
+    dynamics:                           # optional (version 2): identified M(q), C, g, armature
+      regressor: pinocchio-dynamic-v1   # columns: 10 per body, then one armature per joint
+      base_columns: [...]
+      dependent_columns: [...]
+      combination: [[...], ...]         # theta_b = pi_b + combination @ pi_d
+      parameters: [...]                 # theta_b (kg, kg·m, kg·m²)
+      std_error: [...]                  # informative
+      names: [...]                      # informative
+      armature: [...]                   # informative: the equivalent model's [kg·m²]
+      condition_number: 130.8           # informative
+      data: {...}                       # informative: bag, period, periods averaged
     statistics: {...}                   # optional, informative: standard errors, R², RMS
     provenance: {...}                   # optional, informative: command, inputs, version
 
@@ -56,8 +68,10 @@ from .core.compensation import (
     FrictionParameters,
     GravityBasis,
     IdentifiedGravity,
+    ParameterBasis,
     TorqueEstimator,
 )
+from .core.identification.dynamic_model import DYNAMIC_REGRESSOR, DynamicBasis, equivalent_model
 from .core.model import RobotModel
 from .exceptions import ConfigError, NullspaceCollisionError, YamlFileError
 from .values import is_number, load_yaml
@@ -67,6 +81,7 @@ __all__ = [
     'PAYLOAD_FORMAT_VERSION',
     'REGRESSOR',
     'CompensationParameters',
+    'DynamicsParameters',
     'PayloadSegment',
     'kinematics_fingerprint',
     'load_compensation',
@@ -78,18 +93,22 @@ __all__ = [
 
 
 #: Version of the compensation file format this module reads and writes.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this module reads.
+READABLE_VERSIONS = (1, 2)
 #: Version of the payload sidecar format.
 PAYLOAD_FORMAT_VERSION = 1
 #: Name of the regressor convention the gravity columns index.
 REGRESSOR = 'pinocchio-static-v1'
 
 _TOP_KEYS = ('format_version', 'robot', 'effort_unit', 'torque_constants',
-             'torque_constants_identified', 'friction', 'gravity', 'statistics', 'provenance')
+             'torque_constants_identified', 'friction', 'gravity', 'dynamics', 'statistics',
+             'provenance')
 _ROBOT_KEYS = ('urdf', 'kinematics_sha256', 'joint_names')
 _FRICTION_KEYS = ('s', 'alpha', 'viscous')
 _GRAVITY_KEYS = ('regressor', 'base_columns', 'dependent_columns', 'combination',
                  'parameters', 'names')
+_DYNAMICS_KEYS = (*_GRAVITY_KEYS, 'std_error', 'armature', 'condition_number', 'data')
 
 
 def kinematics_fingerprint(model: RobotModel) -> str:
@@ -163,6 +182,38 @@ def _integers(source: str, key: str, value: Any) -> NDArray[np.intp]:
 
 # -- the parameters ----------------------------------------------------------------------------
 @dataclass(frozen=True)
+class DynamicsParameters:
+    """The identified dynamics: base inertial parameters and armatures, with their basis.
+
+    Attributes:
+        basis: the base-parameter structure of the dynamic regressor.
+        parameters: ``theta_b``, (r,) (kg, kg·m, kg·m² by column).
+        std_error: their standard errors, (r,), or None (informative).
+        names: readable names of the base parameters (informative).
+        armature: the equivalent model's rotor inertias [kg·m²], (n,) (informative).
+        condition_number: of the identification's regression (informative; NaN if unknown).
+        data: what data the parameters came from (informative).
+    """
+
+    basis: DynamicBasis
+    parameters: FloatArray
+    std_error: FloatArray | None = None
+    names: tuple[str, ...] = ()
+    armature: FloatArray | None = None
+    condition_number: float = math.nan
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        size = self.basis.size
+        if self.parameters.shape != (size,):
+            msg = f'dynamics.parameters: expected {size} values, got {self.parameters.shape}'
+            raise ConfigError(msg)
+        if self.std_error is not None and self.std_error.shape != (size,):
+            msg = f'dynamics.std_error: expected {size} values, got {self.std_error.shape}'
+            raise ConfigError(msg)
+
+
+@dataclass(frozen=True)
 class CompensationParameters:
     """Identified compensation parameters of one arm (validated, read-only arrays).
 
@@ -179,6 +230,8 @@ class CompensationParameters:
         gravity_names: readable names of the base parameters (informative).
         statistics: standard errors and fit quality (informative).
         provenance: how the file was made (informative).
+        dynamics: the identified dynamics, or None.
+        source: the file the parameters were read from (for messages; empty if none).
     """
 
     joint_names: tuple[str, ...]
@@ -193,6 +246,8 @@ class CompensationParameters:
     gravity_names: tuple[str, ...] = ()
     statistics: Mapping[str, Any] = field(default_factory=dict)
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    dynamics: DynamicsParameters | None = None
+    source: str = ''
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
@@ -231,6 +286,8 @@ class CompensationParameters:
                 raise ConfigError(msg)
         if self.gravity_basis is not None:
             self.gravity_basis.validate(model)
+        if self.dynamics is not None:
+            self.dynamics.basis.validate(model)
 
     def gravity_model(self, model: RobotModel) -> IdentifiedGravity:
         """Return the identified gravity model on ``model``.
@@ -242,6 +299,26 @@ class CompensationParameters:
             raise ConfigError('gravity: these parameters hold no identified gravity')
         self.check_model(model)
         return IdentifiedGravity(model, self.gravity_basis, self.gravity_parameters)
+
+    def dynamic_model(self, model: RobotModel) -> RobotModel:
+        """Return ``model`` with the identified dynamics: the *equivalent* pinocchio model.
+
+        Its ``gravity``, ``mass_matrix`` (armature included), ``coriolis`` and
+        ``inverse_dynamics`` are the identified ones (see
+        :func:`~nullspace_collision.core.identification.dynamic_model.equivalent_model`);
+        friction is not part of it (:attr:`friction`).
+
+        Raises:
+            ConfigError: the parameters hold no dynamics section (the message names the
+                file), or they do not fit ``model``.
+        """
+        if self.dynamics is None:
+            where = self.source or 'these parameters'
+            raise ConfigError(f'{where}: key \'dynamics\' is missing: the file holds no '
+                              'identified dynamics (run `nullspace-collision identify '
+                              '--dynamics BAG`)')
+        self.check_model(model)
+        return equivalent_model(model, self.dynamics.basis, self.dynamics.parameters)
 
     def estimator(self, model: RobotModel, effort_unit: str = 'current', *,
                   gravity: str | None = None, friction: bool = True) -> TorqueEstimator:
@@ -291,47 +368,81 @@ def _friction(source: str, raw: Any, n: int) -> FrictionParameters:
     return FrictionParameters.create(n, s, alpha, visc)
 
 
+def _basis(source: str, key: str, section: Mapping[str, Any], n: int,
+           kind: type[ParameterBasis]) -> tuple[Any, FloatArray, tuple[str, ...]]:
+    """Return the basis, parameters and names of a base-parameter section (``key``)."""
+    regressor = section.get('regressor', kind.REGRESSOR)
+    if regressor != kind.REGRESSOR:
+        raise _fail(source, f'{key}.regressor', regressor, repr(kind.REGRESSOR))
+    base = _integers(source, f'{key}.base_columns',
+                     _required(source, section, 'base_columns', f'{key}.base_columns'))
+    dep = _integers(source, f'{key}.dependent_columns', section.get('dependent_columns', []))
+    combo_raw = section.get('combination', [])
+    if not isinstance(combo_raw, list) or any(not isinstance(row, list) for row in combo_raw):
+        raise _fail(source, f'{key}.combination', combo_raw,
+                    f'a {base.size} x {dep.size} list of lists of numbers')
+    rows = [_numbers(source, f'{key}.combination[{k}]', row, dep.size)
+            for k, row in enumerate(combo_raw)]
+    if len(rows) != base.size:
+        raise _fail(source, f'{key}.combination', combo_raw,
+                    f'{base.size} rows (one per base column) of {dep.size} numbers')
+    combination = np.array(rows, dtype=float).reshape(base.size, dep.size)
+    try:
+        basis = kind.create(n, base, dep, combination)
+    except NullspaceCollisionError as err:
+        raise ConfigError(f'{source}: key {key!r}: {err}') from err
+    unit = 'kg·m' if kind is GravityBasis else 'kg, kg·m, kg·m²'
+    theta = _numbers(source, f'{key}.parameters',
+                     _required(source, section, 'parameters', f'{key}.parameters'), base.size,
+                     unit=unit)
+    names = section.get('names', [])
+    if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
+        raise _fail(source, f'{key}.names', names, 'a list of strings')
+    return basis, theta, tuple(names)
+
+
 def _gravity(source: str, raw: Any, n: int
              ) -> tuple[GravityBasis | None, FloatArray | None, tuple[str, ...]]:
     """Return the gravity basis, parameters and names of the ``gravity`` key (or none)."""
     if raw is None:
         return None, None, ()
-    gr = _mapping(source, 'gravity', raw, _GRAVITY_KEYS)
-    regressor = gr.get('regressor', REGRESSOR)
-    if regressor != REGRESSOR:
-        raise _fail(source, 'gravity.regressor', regressor, repr(REGRESSOR))
-    base = _integers(source, 'gravity.base_columns',
-                     _required(source, gr, 'base_columns', 'gravity.base_columns'))
-    dep = _integers(source, 'gravity.dependent_columns', gr.get('dependent_columns', []))
-    combo_raw = gr.get('combination', [])
-    if not isinstance(combo_raw, list) or any(not isinstance(row, list) for row in combo_raw):
-        raise _fail(source, 'gravity.combination', combo_raw,
-                    f'a {base.size} x {dep.size} list of lists of numbers')
-    rows = [_numbers(source, f'gravity.combination[{k}]', row, dep.size)
-            for k, row in enumerate(combo_raw)]
-    if len(rows) != base.size:
-        raise _fail(source, 'gravity.combination', combo_raw,
-                    f'{base.size} rows (one per base column) of {dep.size} numbers')
-    combination = np.array(rows, dtype=float).reshape(base.size, dep.size)
-    try:
-        basis = GravityBasis.create(n, base, dep, combination)
-    except NullspaceCollisionError as err:
-        raise ConfigError(f'{source}: key \'gravity\': {err}') from err
-    theta = _numbers(source, 'gravity.parameters',
-                     _required(source, gr, 'parameters', 'gravity.parameters'), base.size,
-                     unit='kg·m')
-    names_g = gr.get('names', [])
-    if not isinstance(names_g, list) or not all(isinstance(x, str) for x in names_g):
-        raise _fail(source, 'gravity.names', names_g, 'a list of strings')
-    return basis, theta, tuple(names_g)
+    return _basis(source, 'gravity', _mapping(source, 'gravity', raw, _GRAVITY_KEYS), n,
+                  GravityBasis)
+
+
+def _dynamics(source: str, raw: Any, n: int) -> DynamicsParameters | None:
+    """Return the ``dynamics`` section (or None)."""
+    if raw is None:
+        return None
+    section = _mapping(source, 'dynamics', raw, _DYNAMICS_KEYS)
+    basis, theta, names = _basis(source, 'dynamics', section, n, DynamicBasis)
+    std = None
+    if section.get('std_error') is not None:
+        std = _numbers(source, 'dynamics.std_error', section['std_error'], basis.size, low=0.0)
+    armature = None
+    if section.get('armature') is not None:
+        armature = _numbers(source, 'dynamics.armature', section['armature'], n,
+                            unit='kg·m²')
+    cond = section.get('condition_number', math.nan)
+    if cond is None:
+        cond = math.nan
+    if not is_number(cond):
+        raise _fail(source, 'dynamics.condition_number', cond, 'a number')
+    data = section.get('data') or {}
+    if not isinstance(data, Mapping):
+        raise _fail(source, 'dynamics.data', data, 'a mapping')
+    return DynamicsParameters(basis, theta, std, names, armature, float(cond), dict(data))
 
 
 def _parse(data: Any, source: str) -> CompensationParameters:
     top = _mapping(source, '', data, _TOP_KEYS)
     version = _required(source, top, 'format_version', 'format_version')
-    if not is_number(version, integer=True) or version != FORMAT_VERSION:
-        raise _fail(source, 'format_version', version, f'{FORMAT_VERSION} (this reader\'s '
-                    f'version; a newer file needs a newer nullspace_collision)')
+    if not is_number(version, integer=True) or version not in READABLE_VERSIONS:
+        raise _fail(source, 'format_version', version, f'1 or {FORMAT_VERSION} (this reader\'s '
+                    f'versions; a newer file needs a newer nullspace_collision)')
+    if version < 2 and top.get('dynamics') is not None:
+        raise _fail(source, 'dynamics', '...', 'no dynamics section in a version 1 file '
+                    '(format_version: 2)')
     robot = _mapping(source, 'robot', _required(source, top, 'robot', 'robot'), _ROBOT_KEYS)
     names_raw = _required(source, robot, 'joint_names', 'robot.joint_names')
     if (not isinstance(names_raw, list) or not names_raw
@@ -360,6 +471,7 @@ def _parse(data: Any, source: str) -> CompensationParameters:
     friction = _friction(source, top['friction'], n) if top.get('friction') is not None \
         else None
     basis, theta, gravity_names = _gravity(source, top.get('gravity'), n)
+    dynamics = _dynamics(source, top.get('dynamics'), n)
     statistics = top.get('statistics') or {}
     provenance = top.get('provenance') or {}
     for key, value in (('statistics', statistics), ('provenance', provenance)):
@@ -369,7 +481,8 @@ def _parse(data: Any, source: str) -> CompensationParameters:
         joint_names=names, torque_constants=constants, torque_constants_identified=flags,
         friction=friction, gravity_basis=basis, gravity_parameters=theta, effort_unit=unit,
         urdf=urdf, kinematics_sha256=sha, gravity_names=gravity_names,
-        statistics=dict(statistics), provenance=dict(provenance))
+        statistics=dict(statistics), provenance=dict(provenance), dynamics=dynamics,
+        source=source)
 
 
 def load_compensation(path: str | Path) -> CompensationParameters:
@@ -459,7 +572,7 @@ _Dumper.add_representer(list, _represent_list)
 
 
 def to_mapping(params: CompensationParameters) -> dict[str, Any]:
-    """Return the file content of ``params`` as plain Python (format version 1)."""
+    """Return the file content of ``params`` as plain Python (format version 2)."""
     out: dict[str, Any] = {
         'format_version': FORMAT_VERSION,
         'robot': {'urdf': params.urdf, 'kinematics_sha256': params.kinematics_sha256,
@@ -482,6 +595,8 @@ def to_mapping(params: CompensationParameters) -> dict[str, Any]:
             'parameters': _floats(params.gravity_parameters),
             'names': list(params.gravity_names),
         }
+    if params.dynamics is not None:
+        out['dynamics'] = _dynamics_mapping(params.dynamics)
     if params.statistics:
         out['statistics'] = _plain(params.statistics)
     if params.provenance:
@@ -489,16 +604,38 @@ def to_mapping(params: CompensationParameters) -> dict[str, Any]:
     return out
 
 
+def _dynamics_mapping(dyn: DynamicsParameters) -> dict[str, Any]:
+    """Return the ``dynamics`` section of ``dyn`` as plain Python."""
+    basis = dyn.basis
+    out: dict[str, Any] = {
+        'regressor': DYNAMIC_REGRESSOR,
+        'base_columns': [int(c) for c in basis.base_columns],
+        'dependent_columns': [int(c) for c in basis.dependent_columns],
+        'combination': [_floats(row) for row in basis.combination],
+        'parameters': _floats(dyn.parameters),
+        'names': list(dyn.names),
+    }
+    if dyn.std_error is not None:
+        out['std_error'] = _floats(dyn.std_error)
+    if dyn.armature is not None:
+        out['armature'] = _floats(dyn.armature)
+    out['condition_number'] = _plain(float(dyn.condition_number))
+    if dyn.data:
+        out['data'] = _plain(dyn.data)
+    return out
+
+
 HEADER = (
     '# SPDX-License-Identifier: BSD-3-Clause\n'
     '# Identified compensation parameters (nullspace_collision, format version {version}).\n'
     '# Written by `nullspace-collision identify`; read with load_compensation(). SI units:\n'
-    '# torque constants N·m/A, friction S A, alpha s/rad, viscous N·m·s/rad, gravity kg·m.\n'
+    '# torque constants N·m/A, friction S A, alpha s/rad, viscous N·m·s/rad, gravity kg·m,\n'
+    '# dynamics kg, kg·m, kg·m² (10 per body, then the armatures).\n'
 )
 
 
 def save_compensation(path: str | Path, params: CompensationParameters) -> Path:
-    """Write ``params`` to ``path`` (format version 1); the directory must exist.
+    """Write ``params`` to ``path`` (format version 2); the directory must exist.
 
     Args:
         path: the YAML file to write (replaced if it exists).

@@ -113,7 +113,7 @@ def test_estimator_falls_back_to_urdf_gravity_without_gravity_block(
 
 @pytest.mark.parametrize(('change', 'key'), [
     (lambda d: d.pop('torque_constants'), 'torque_constants'),
-    (lambda d: d.__setitem__('format_version', 2), 'format_version'),
+    (lambda d: d.__setitem__('format_version', 3), 'format_version'),
     (lambda d: d.__setitem__('torque_constants', [1.0] * 5), 'torque_constants'),
     (lambda d: d.__setitem__('torque_constants', [1.0, -2, 3, 4, 5, 6]), 'torque_constants'),
     (lambda d: d['friction'].__setitem__('s', [0.1] * 5 + ['x']), 'friction.s'),

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import ClassVar, Literal, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,6 +40,7 @@ __all__ = [
     'GravityBasis',
     'GravityModel',
     'IdentifiedGravity',
+    'ParameterBasis',
     'TorqueEstimator',
     'VelocityEstimator',
     'sigmoid_friction',
@@ -165,11 +166,6 @@ def _basis_postures(model: RobotModel, count: int = BASIS_POSTURES,
     return np.asarray(rng.uniform(low, high, size=(count, model.n)), dtype=float)
 
 
-def _stacked_regressor(model: RobotModel, postures: FloatArray) -> FloatArray:
-    """Return the gravity regressors of ``postures`` stacked: (count * n, 10 n)."""
-    return model.gravity_regressor(postures).reshape(-1, 10 * model.n)
-
-
 def _select_columns(stack: FloatArray, order: Sequence[Sequence[int]],
                     rtol: float) -> list[int]:
     """Return independent columns of ``stack``: pivoted Gram-Schmidt within priority groups.
@@ -200,22 +196,23 @@ def _select_columns(stack: FloatArray, order: Sequence[Sequence[int]],
 
 
 @dataclass(frozen=True)
-class GravityBasis:
-    r"""The identifiable combinations of the gravity parameters of a kinematic chain.
+class ParameterBasis:
+    r"""The identifiable combinations of the parameters of a regressor linear in them.
 
-    With :math:`Y(q) \in \mathbb{R}^{n \times 10n}` the static regressor (pinocchio's
-    ``computeJointTorqueRegressor`` at zero velocity and acceleration), the columns split into
-    *base* columns :math:`b` (linearly independent over all postures), *dependent* columns
-    :math:`d` with :math:`Y_d(q) = Y_b(q) \beta` for every ``q``, and columns that never
-    affect gravity (rotational inertias, and parameters whose torque is always zero, such as
-    everything of link 1 when joint 1 is vertical). Then
+    With :math:`Y` a regressor whose columns are indexed by the stacked parameters
+    :math:`\pi` (:attr:`REGRESSOR` names the convention), the columns split into *base*
+    columns :math:`b` (linearly independent over all samples), *dependent* columns :math:`d`
+    with :math:`Y_d = Y_b \beta` for every sample, and columns that are always zero. Then
 
-    .. math:: g(q) = Y(q)\pi = Y_b(q)\,\theta_b, \qquad \theta_b = \pi_b + \beta\,\pi_d .
+    .. math:: Y\pi = Y_b\,\theta_b, \qquad \theta_b = \pi_b + \beta\,\pi_d .
+
+    The structure is found numerically from a seeded sample stack (:meth:`from_model`); a
+    subclass says which regressor, which samples and which columns to prefer.
 
     Attributes:
         joints: number of joints n.
-        base_columns: indices ``b`` into the 10 n parameters, (r,).
-        dependent_columns: indices ``d`` (columns that affect gravity but are not base), (k,).
+        base_columns: indices ``b`` into the parameters, (r,).
+        dependent_columns: indices ``d`` (columns that matter but are not base), (k,).
         combination: ``beta`` (r, k).
     """
 
@@ -224,18 +221,60 @@ class GravityBasis:
     dependent_columns: IntArray
     combination: FloatArray
 
+    #: Name of the regressor convention (the ``regressor`` key of a parameters file).
+    REGRESSOR: ClassVar[str] = ''
+    #: Number of parameters per joint (the regressor has this times n columns).
+    COLUMNS_PER_JOINT: ClassVar[int] = 10
+    #: The file section these parameters live in, for messages.
+    LABEL: ClassVar[str] = 'basis'
+    #: Samples stacked by :meth:`from_model`.
+    SAMPLES: ClassVar[int] = BASIS_POSTURES
+    #: Default relative residual below which a column is dependent (:meth:`from_model`).
+    RTOL: ClassVar[float] = BASIS_RTOL
+    #: Default relative residual :meth:`validate` allows.
+    TOLERANCE: ClassVar[float] = 1e-7
+
     def __post_init__(self) -> None:
         for array in (self.base_columns, self.dependent_columns, self.combination):
             array.setflags(write=False)
 
+    # -- what a subclass defines ---------------------------------------------------------------
     @classmethod
-    def create(cls, joints: int, base_columns: ArrayLike, dependent_columns: ArrayLike,
-               combination: ArrayLike) -> GravityBasis:
+    def _samples(cls, model: RobotModel, count: int, seed: int) -> tuple[FloatArray, ...]:
+        """Return the seeded arguments of :meth:`_stack` (postures, velocities, ...)."""
+        raise NotImplementedError
+
+    @classmethod
+    def _stack(cls, model: RobotModel, samples: tuple[FloatArray, ...]) -> FloatArray:
+        """Return the regressors of ``samples`` stacked: (rows, columns per joint * n)."""
+        raise NotImplementedError
+
+    @classmethod
+    def _priority(cls, n: int) -> list[list[int]]:
+        """Return the column groups in the order they are preferred as base columns."""
+        raise NotImplementedError
+
+    @classmethod
+    def nominal_parameters(cls, model: RobotModel) -> FloatArray:
+        """Return the model's own parameters ``pi`` in the regressor's column order."""
+        raise NotImplementedError
+
+    @classmethod
+    def column_names(cls, model: RobotModel) -> tuple[str, ...]:
+        """Return the name of every column (``link3.mc_x``)."""
+        bodies = _body_names(model)
+        return tuple(f'{bodies[c // 10]}.{DYNAMIC_PARAMETER_NAMES[c % 10]}'
+                     for c in range(10 * model.n))
+
+    # -- shared ---------------------------------------------------------------------------------
+    @classmethod
+    def create(cls: type[_Basis], joints: int, base_columns: ArrayLike,
+               dependent_columns: ArrayLike, combination: ArrayLike) -> _Basis:
         """Return a validated basis from stored values (a file, say).
 
         Args:
             joints: number of joints n.
-            base_columns: base column indices, (r,), distinct, in ``[0, 10 n)``.
+            base_columns: base column indices, (r,), distinct, in range of the regressor.
             dependent_columns: dependent column indices, (k,), distinct from the base ones.
             combination: ``beta``, (r, k).
 
@@ -246,7 +285,7 @@ class GravityBasis:
             DimensionMismatch: ``combination`` is not (r, k).
             InvalidValue: an index is out of range, repeated or not an integer.
         """
-        total = 10 * joints
+        total = cls.COLUMNS_PER_JOINT * joints
         cols = []
         for name, values in (('base_columns', base_columns),
                              ('dependent_columns', dependent_columns)):
@@ -274,37 +313,33 @@ class GravityBasis:
         return cls(int(joints), base, dep, beta)
 
     @classmethod
-    def from_model(cls, model: RobotModel, *, postures: int = BASIS_POSTURES,
-                   seed: int = BASIS_SEED, rtol: float = BASIS_RTOL) -> GravityBasis:
+    def from_model(cls: type[_Basis], model: RobotModel, *, postures: int | None = None,
+                   seed: int = BASIS_SEED, rtol: float | None = None) -> _Basis:
         """Return the base parameters of ``model``'s kinematics (its inertias play no part).
 
-        Columns are chosen by a column-pivoted Gram-Schmidt (QR with column pivoting in
-        numpy) over the regressors of ``postures`` seeded random postures, first moments
-        first, then masses, so the base parameters are first moments (plus the masses that
-        merge into them) and the masses keep their URDF values in :class:`IdentifiedGravity`.
+        Columns are chosen by a column-pivoted Gram-Schmidt over the regressors of
+        ``postures`` seeded random samples, group by group in :meth:`_priority` order, so
+        the preferred parameters become base parameters and the others keep their URDF
+        values in the equivalent model.
 
         Args:
             model: the robot model.
-            postures: number of random postures stacked.
-            seed: seed of the postures.
-            rtol: relative residual below which a column is dependent.
+            postures: number of random samples stacked (default :attr:`SAMPLES`).
+            seed: seed of the samples.
+            rtol: relative residual below which a column is dependent (default :attr:`RTOL`).
 
         Returns:
             The basis, with ``beta`` from a least-squares fit of the dependent columns.
         """
-        stack = _stacked_regressor(model, _basis_postures(model, postures, seed))
+        count = cls.SAMPLES if postures is None else postures
+        stack = cls._stack(model, cls._samples(model, count, seed))
         n = model.n
-        groups = [
-            [10 * j + k for j in range(n) for k in (1, 2, 3)],
-            [10 * j for j in range(n)],
-            [10 * j + k for j in range(n) for k in range(4, 10)],
-        ]
-        base = _select_columns(stack, groups, rtol)
+        base = _select_columns(stack, cls._priority(n), cls.RTOL if rtol is None else rtol)
         norms = np.linalg.norm(stack, axis=0)
         floor = ZERO_COLUMN_RTOL * float(norms.max(initial=0.0))
-        dep = [c for c in range(10 * n) if c not in base and norms[c] > floor]
-        order = np.argsort(base)
-        base_arr = np.asarray(base, dtype=np.intp)[order]
+        dep = [c for c in range(cls.COLUMNS_PER_JOINT * n)
+               if c not in base and norms[c] > floor]
+        base_arr = np.sort(np.asarray(base, dtype=np.intp))
         dep_arr = np.asarray(dep, dtype=np.intp)
         if dep_arr.size:
             beta, *_ = np.linalg.lstsq(stack[:, base_arr], stack[:, dep_arr], rcond=None)
@@ -318,71 +353,136 @@ class GravityBasis:
         """Return the number r of base parameters."""
         return int(self.base_columns.size)
 
-    def validate(self, model: RobotModel, *, tolerance: float = 1e-7) -> None:
-        """Check that this basis describes ``model``'s gravity exactly.
+    def validate(self, model: RobotModel, *, tolerance: float | None = None) -> None:
+        """Check that this basis describes ``model``'s regressor exactly.
 
         Args:
             model: the robot model the parameters will be used with.
-            tolerance: relative residual allowed.
+            tolerance: relative residual allowed (default :attr:`TOLERANCE`).
 
         Raises:
             ConfigError: the basis is for another number of joints, its base columns are
                 dependent, or some column of the model's regressor is not reproduced.
         """
+        label = self.LABEL
+        tolerance = self.TOLERANCE if tolerance is None else tolerance
         if model.n != self.joints:
-            msg = (f'gravity.base_columns: the basis is for {self.joints} joints, the model '
+            msg = (f'{label}.base_columns: the basis is for {self.joints} joints, the model '
                    f'{model.source} has {model.n}')
             raise ConfigError(msg)
-        stack = _stacked_regressor(model, _basis_postures(model, 32, BASIS_SEED + 1))
+        stack = self._stack(model, self._samples(model, max(32, self.SAMPLES // 2),
+                                                 BASIS_SEED + 1))
         scale = max(float(np.abs(stack).max()), 1e-300)
         y_b = stack[:, self.base_columns]
         singular = np.linalg.svd(y_b, compute_uv=False)
         if singular[-1] < 1e-9 * singular[0]:
-            msg = (f'gravity.base_columns: {self.base_columns.tolist()} are not independent '
+            msg = (f'{label}.base_columns: {self.base_columns.tolist()} are not independent '
                    f'for the model {model.source}: the file was identified for different '
                    f'kinematics')
             raise ConfigError(msg)
         predicted = y_b @ self.combination
         error = np.abs(predicted - stack[:, self.dependent_columns]).max(initial=0.0)
-        other = np.setdiff1d(np.arange(10 * self.joints),
+        other = np.setdiff1d(np.arange(self.COLUMNS_PER_JOINT * self.joints),
                              np.concatenate([self.base_columns, self.dependent_columns]))
         stray = np.abs(stack[:, other]).max(initial=0.0)
         if error > tolerance * scale or stray > tolerance * scale:
-            msg = (f'gravity.combination: the basis does not reproduce the gravity regressor '
+            msg = (f'{label}.combination: the basis does not reproduce the {label} regressor '
                    f'of {model.source} (residual {max(error, stray) / scale:.2e} relative, '
                    f'expected < {tolerance:g}): the file was identified for different '
                    f'kinematics')
             raise ConfigError(msg)
 
     def base_parameters(self, pi: ArrayLike) -> FloatArray:
-        r"""Return :math:`\theta_b = \pi_b + \beta \pi_d` for full parameters ``pi`` (..., 10n)."""
+        r"""Return :math:`\theta_b = \pi_b + \beta \pi_d` for full parameters ``pi`` (..., p)."""
         p = np.asarray(pi, dtype=float)
-        if p.ndim < 1 or p.shape[-1] != 10 * self.joints:
-            raise DimensionMismatch('pi', f'(..., {10 * self.joints})', p.shape)
+        total = self.COLUMNS_PER_JOINT * self.joints
+        if p.ndim < 1 or p.shape[-1] != total:
+            raise DimensionMismatch('pi', f'(..., {total})', p.shape)
         out = p[..., self.base_columns] + p[..., self.dependent_columns] @ self.combination.T
         return np.asarray(out, dtype=float)
 
-    def regressor(self, model: RobotModel, q: ArrayLike) -> FloatArray:
-        """Return the base regressor ``Y_b(q)`` [N·m per parameter unit], shape (..., n, r)."""
-        return model.gravity_regressor(q)[..., self.base_columns]
+    def equivalent_parameters(self, nominal: ArrayLike, theta: ArrayLike) -> FloatArray:
+        r"""Return full parameters that reproduce ``theta``: the *equivalent* parameters.
+
+        .. math:: \pi^{eq} = \pi^0, \quad \pi^{eq}_b = \theta_b - \beta\,\pi^0_d
+
+        so that :math:`Y\pi^{eq} = Y_b\theta_b` for every sample while the dependent (and
+        the never-seen) parameters keep their nominal values.
+
+        Args:
+            nominal: ``pi^0`` (p,), the model's own parameters (:meth:`nominal_parameters`).
+            theta: ``theta_b`` (r,).
+
+        Returns:
+            ``pi^eq`` (p,), read-only.
+        """
+        total = self.COLUMNS_PER_JOINT * self.joints
+        pi0 = _vector('nominal_parameters', nominal, total)
+        th = _vector(f'{self.LABEL}_parameters', theta, self.size)
+        out = pi0.copy()
+        out[self.base_columns] = th - self.combination @ pi0[self.dependent_columns]
+        out.setflags(write=False)
+        return out
 
     def names(self, model: RobotModel) -> tuple[str, ...]:
         """Return a readable name of each base parameter (``link5.mc_y + 0.0775*link6.m``)."""
-        bodies = _body_names(model)
-
-        def column(c: int) -> str:
-            return f'{bodies[c // 10]}.{DYNAMIC_PARAMETER_NAMES[c % 10]}'
-
+        columns = self.column_names(model)
         out = []
         for row, c in enumerate(self.base_columns):
-            terms = [column(int(c))]
+            terms = [columns[int(c)]]
             for k, d in enumerate(self.dependent_columns):
                 coef = self.combination[row, k]
                 if abs(coef) > 1e-9:
                     sign = '-' if coef < 0 else '+'
-                    terms.append(f'{sign} {abs(coef):.4g}*{column(int(d))}')
+                    terms.append(f'{sign} {abs(coef):.4g}*{columns[int(d)]}')
             out.append(' '.join(terms))
         return tuple(out)
+
+
+_Basis = TypeVar('_Basis', bound=ParameterBasis)
+
+
+@dataclass(frozen=True)
+class GravityBasis(ParameterBasis):
+    r"""The identifiable combinations of the gravity parameters of a kinematic chain.
+
+    :math:`Y(q) \in \mathbb{R}^{n \times 10n}` is the static regressor (pinocchio's
+    ``computeJointTorqueRegressor`` at zero velocity and acceleration) with
+    :math:`g(q) = Y(q)\pi = Y_b(q)\theta_b`. Columns that never affect gravity are the
+    rotational inertias, and parameters whose torque is always zero (everything of link 1
+    when joint 1 is vertical). First moments are preferred as base columns, then masses, so
+    the masses keep their URDF values in :class:`IdentifiedGravity`.
+    """
+
+    REGRESSOR: ClassVar[str] = 'pinocchio-static-v1'
+    COLUMNS_PER_JOINT: ClassVar[int] = 10
+    LABEL: ClassVar[str] = 'gravity'
+    SAMPLES: ClassVar[int] = BASIS_POSTURES
+
+    @classmethod
+    def _samples(cls, model: RobotModel, count: int, seed: int) -> tuple[FloatArray, ...]:
+        return (_basis_postures(model, count, seed),)
+
+    @classmethod
+    def _stack(cls, model: RobotModel, samples: tuple[FloatArray, ...]) -> FloatArray:
+        return model.gravity_regressor(samples[0]).reshape(-1, 10 * model.n)
+
+    @classmethod
+    def _priority(cls, n: int) -> list[list[int]]:
+        return [
+            [10 * j + k for j in range(n) for k in (1, 2, 3)],
+            [10 * j for j in range(n)],
+            [10 * j + k for j in range(n) for k in range(4, 10)],
+        ]
+
+    @classmethod
+    def nominal_parameters(cls, model: RobotModel) -> FloatArray:
+        """Return the URDF's dynamic parameters, 10 per body."""
+        return model.dynamic_parameters()
+
+    def regressor(self, model: RobotModel, q: ArrayLike) -> FloatArray:
+        """Return the base regressor ``Y_b(q)`` [N·m per parameter unit], shape (..., n, r)."""
+        return model.gravity_regressor(q)[..., self.base_columns]
 
 
 def _body_names(model: RobotModel) -> list[str]:
@@ -421,11 +521,7 @@ class IdentifiedGravity:
         self.model = model
         self.basis = basis
         self.parameters = _vector('gravity_parameters', parameters, basis.size)
-        nominal = model.dynamic_parameters()
-        pi_eq = nominal.copy()
-        pi_eq[basis.base_columns] = (self.parameters
-                                     - basis.combination @ nominal[basis.dependent_columns])
-        pi_eq.setflags(write=False)
+        pi_eq = basis.equivalent_parameters(basis.nominal_parameters(model), self.parameters)
         self.equivalent_parameters = pi_eq
         self._fast = pin.Model(model.model)
         self._fast_ok = True

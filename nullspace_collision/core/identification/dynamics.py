@@ -1,0 +1,428 @@
+# SPDX-License-Identifier: BSD-3-Clause
+r"""Dynamic identification: base inertial parameters, rotor inertias and friction in one fit.
+
+.. math:: K_\tau i = Y_b(q, \dot q, \ddot q)\,\theta_b + F(\dot q)\,\phi + \varepsilon
+
+(:mod:`.dynamic_model`) by weighted least squares over every joint sample, each joint's rows
+weighted by the inverse of its residual standard deviation (iterated from equal weights).
+When the excitation is periodic (a ``period`` given, or detected) the recording is averaged
+over its whole periods first and the velocities and accelerations are the exact derivatives
+of the mean period's Fourier series; otherwise the velocities (reported, or differentiated)
+and the currents are smoothed with a zero-phase moving average and the accelerations are a
+centred derivative. Friction steepness :math:`\alpha_i` is not fitted: it comes from the
+prior (the friction step or the nominal parameters), since a fast excitation crosses zero
+velocity too briefly to determine it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ...arrays import FloatArray
+from ...exceptions import InvalidValue
+from ..compensation import FrictionParameters, sigmoid_friction
+from ..model import RobotModel
+from .dynamic_model import DynamicBasis, equivalent_model, friction_regressor
+from .regression import MAX_CONDITION, Regression, finite_or_none, least_squares, r_squared
+from .signals import (
+    centred_mean,
+    check_recording,
+    detect_period as find_period,
+    motion_span,
+    period_average,
+    smoothed_derivative,
+    spectral_derivatives,
+)
+
+__all__ = [
+    'DynamicFit',
+    'DynamicValidation',
+    'Excitation',
+    'excitation',
+    'identify_dynamics',
+    'validate_dynamics',
+]
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """A recording made ready for the dynamic regression (SI units, model joint order).
+
+    Attributes:
+        q, dq, ddq: positions [rad], velocities [rad/s], accelerations [rad/s²], (N, n).
+        tau: driving torque ``K_tau i`` [N·m], (N, n).
+        period: the period [s] the recording was averaged over, or None (not periodic).
+        periods: number of whole periods averaged (0 when not periodic).
+        method: ``'period-averaged'`` or ``'filtered'``.
+    """
+
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+    tau: FloatArray
+    period: float | None
+    periods: int
+    method: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return how the data was prepared, JSON-ready."""
+        return {'method': self.method, 'period_s': self.period, 'periods': self.periods,
+                'samples': int(self.q.shape[0])}
+
+
+def excitation(t: ArrayLike, q: ArrayLike, dq: ArrayLike, current: ArrayLike,
+               torque_constants: ArrayLike, *, period: float | None = None,
+               detect: bool = True, bandwidth: float | None = 10.0,
+               window: float = 0.05) -> Excitation:
+    """Return the recording prepared for the regression: period-averaged or filtered.
+
+    Args:
+        t: times [s], (T,).
+        q: positions [rad], (T, n).
+        dq: velocities [rad/s], (T, n) (not used for a periodic recording).
+        current: motor currents [A], (T, n).
+        torque_constants: ``K_tau`` [N·m/A], (n,).
+        period: the excitation's period [s]; None to detect it (with ``detect``).
+        detect: look for a period when none is given; without one the data is filtered.
+        bandwidth: highest harmonic kept in the derivatives of a periodic motion [Hz].
+        window: the zero-phase smoothing window of a non-periodic recording [s].
+
+    Raises:
+        InvalidValue: a period that is not positive, or longer than the motion.
+    """
+    n = np.shape(q)[-1]
+    times, qa, va, ia = check_recording(n, t, q, dq, current)
+    tau = ia * np.asarray(torque_constants, dtype=float).reshape(n)
+    start, stop = motion_span(qa)
+    if period is None and detect:
+        period = find_period(times[start:stop + 1], qa[start:stop + 1])
+    if period is None:
+        v = centred_mean(times, va, window)
+        return Excitation(qa, v, smoothed_derivative(times, v, window), centred_mean(
+            times, tau, window), None, 0, 'filtered')
+    if not (math.isfinite(period) and period > 0.0):
+        raise InvalidValue('period', period, 'a positive period [s]')
+    span = times[stop] - times[start]
+    dt = float(np.median(np.diff(times)))
+    samples = max(int(round(period / dt)), 4)
+    periods = int(round(span / period))
+    while periods > 0 and times[start] + periods * period - period / samples > times[-1]:
+        periods -= 1
+    if periods < 1:
+        raise InvalidValue('period', f'{period:g} s', f'a period within the motion '
+                           f'({span:.3g} s long)')
+    q_mean, tau_mean = period_average(times, (qa, tau), period, float(times[start]), periods,
+                                      samples)
+    dq_mean, ddq_mean = spectral_derivatives(q_mean, period, bandwidth)
+    return Excitation(q_mean, dq_mean, ddq_mean, tau_mean, float(period), periods,
+                      'period-averaged')
+
+
+@dataclass(frozen=True)
+class DynamicFit:
+    """The outcome of :func:`identify_dynamics`.
+
+    Attributes:
+        basis: the base-parameter structure.
+        regression: estimates ``[theta_b, S, b]`` with standard errors (weighted fit).
+        friction: the identified friction (``S`` and viscous fitted, ``alpha`` as given).
+        armature: rotor inertias of the equivalent model [kg·m²], (n,).
+        armature_std: their standard errors [kg·m²], (n,).
+        joint_rms: RMS torque residual per joint [N·m], (n,).
+        noise_std: the residual standard deviations the rows were weighted by [N·m], (n,).
+        data: how the data was prepared (:meth:`Excitation.to_dict`) and where it came from.
+        notes: remarks about the fit.
+    """
+
+    basis: DynamicBasis
+    regression: Regression
+    friction: FrictionParameters
+    armature: FloatArray
+    armature_std: FloatArray
+    joint_rms: FloatArray
+    noise_std: FloatArray
+    data: dict[str, Any] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    @property
+    def parameters(self) -> FloatArray:
+        """``theta_b`` (r,)."""
+        return self.regression.value[:self.basis.size]
+
+    @property
+    def std_error(self) -> FloatArray:
+        """Standard errors of ``theta_b`` (r,)."""
+        return self.regression.std_error[:self.basis.size]
+
+    def model(self, robot: RobotModel) -> RobotModel:
+        """Return the equivalent model with the identified dynamics on ``robot``."""
+        return equivalent_model(robot, self.basis, self.parameters)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the fit's quality, JSON-ready: the ``statistics`` of a parameters file."""
+        reg = self.regression
+        size = self.basis.size
+        n = self.armature.size
+        return {
+            'std': finite_or_none(self.std_error),
+            'friction_s_std': finite_or_none(reg.std_error[size:size + n]),
+            'friction_viscous_std': finite_or_none(reg.std_error[size + n:]),
+            'armature_std': finite_or_none(self.armature_std),
+            'condition_number': float(reg.condition_number),
+            'r2': float(reg.r2),
+            'joint_rms_Nm': finite_or_none(self.joint_rms),
+            'samples': reg.samples,
+            **self.data,
+        }
+
+
+def _check_motion(model: RobotModel, data: Excitation, min_speed: float,
+                  min_acceleration: float) -> None:
+    """Refuse a recording in which a joint barely moves or accelerates, naming it."""
+    speed = np.abs(data.dq).max(axis=0)
+    accel = np.abs(data.ddq).max(axis=0)
+    missing = []
+    for j, name in enumerate(model.joint_names):
+        if speed[j] < min_speed:
+            missing.append(f'{name} never moves faster than {speed[j]:.3g} rad/s')
+        elif accel[j] < min_acceleration:
+            missing.append(f'{name} never accelerates above {accel[j]:.3g} rad/s^2')
+    if missing:
+        raise InvalidValue('dynamics bag', '; '.join(missing),
+                           f'every joint moving faster than {min_speed:g} rad/s and '
+                           f'accelerating above {min_acceleration:g} rad/s^2 (a multi-sine '
+                           'excitation of all joints)')
+
+
+def _weighted_fit(design: FloatArray, target: FloatArray,
+                  iterations: int) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+    """Return (estimate, covariance, condition number, noise std per joint) of the WLS.
+
+    ``design`` is (N, n, p) and ``target`` (N, n); each joint's rows are weighted by the
+    inverse of its residual standard deviation, re-estimated ``iterations`` times.
+    """
+    size, n, p = design.shape
+    sigma = np.ones(n)
+    coef, cov, cond = np.zeros(p), np.zeros((p, p)), math.inf
+    for _ in range(max(iterations, 1)):
+        w = 1.0 / sigma
+        coef, cov, cond = least_squares((design * w[None, :, None]).reshape(-1, p),
+                                        (target * w).reshape(-1))
+        resid = target - design @ coef
+        new = np.sqrt(np.mean(resid ** 2, axis=0) * size / max(size - p / n, 1.0))
+        new = np.maximum(new, 1e-9 * max(float(new.max()), 1e-300))
+        done = np.allclose(new, sigma, rtol=1e-3)
+        sigma = new
+        if done:
+            break
+    return coef, cov, cond, sigma
+
+
+def _refuse_ill_conditioned(model: RobotModel, design: FloatArray, names: tuple[str, ...],
+                            cond: float, max_condition: float) -> None:
+    """Raise, naming the parameters the motion does not tell apart."""
+    flat = design.reshape(-1, design.shape[-1])
+    norms = np.linalg.norm(flat, axis=0)
+    norms[norms == 0.0] = 1.0
+    _, _, vt = np.linalg.svd(flat / norms, full_matrices=False)
+    weak = [names[i].split(' ')[0] for i in np.argsort(-np.abs(vt[-1]))[:3]]
+    msg = f'condition number {cond:.3g}; weakly excited: {", ".join(weak)}'
+    raise InvalidValue('dynamics bag', msg,
+                       f'below {max_condition:g}: a richer excitation (several harmonics per '
+                       f'joint, different on each joint, large speeds and accelerations '
+                       f'on all {model.n} joints)')
+
+
+def _check_errors(names: tuple[str, ...], design: FloatArray, coef: FloatArray,
+                  std: FloatArray, max_relative_error: float, torque_floor: float) -> None:
+    """Refuse parameters whose standard error is large against their value.
+
+    A parameter's uncertainty is compared with its value in torque: ``std * rms(column)``
+    against ``max_relative_error * max(|value| * rms(column), torque_floor)``, so that
+    parameters whose whole effect is below ``torque_floor`` [N·m] are not held to it.
+    """
+    rms = np.sqrt(np.mean(design.reshape(-1, design.shape[-1]) ** 2, axis=0))
+    bad = [f'{names[k].split(" ")[0]} = {coef[k]:.3g} ± {std[k]:.2g}'
+           for k in range(coef.size)
+           if std[k] * rms[k] > max_relative_error * max(abs(coef[k]) * rms[k], torque_floor)]
+    if bad:
+        raise InvalidValue('dynamics bag', 'standard errors too large: ' + '; '.join(bad[:5]),
+                           f'each parameter to {max_relative_error:.0%} of its value (a '
+                           'longer or richer excitation, more periods to average)')
+
+
+def identify_dynamics(
+    model: RobotModel,
+    t: ArrayLike,
+    q: ArrayLike,
+    dq: ArrayLike,
+    current: ArrayLike,
+    torque_constants: ArrayLike,
+    friction: FrictionParameters,
+    *,
+    basis: DynamicBasis | None = None,
+    period: float | None = None,
+    detect_period: bool = True,
+    bandwidth: float | None = 10.0,
+    window: float = 0.05,
+    iterations: int = 5,
+    min_speed: float = 0.2,
+    min_acceleration: float = 0.5,
+    max_condition: float = MAX_CONDITION,
+    max_relative_error: float = 0.5,
+    torque_floor: float = 0.05,
+) -> DynamicFit:
+    r"""Identify the base inertial parameters, armatures and friction from one recording.
+
+    Args:
+        model: the robot model (kinematics; its inertias anchor the dependent parameters).
+        t: times [s], (T,).
+        q: positions [rad], (T, n).
+        dq: velocities [rad/s], (T, n).
+        current: motor currents [A], (T, n).
+        torque_constants: ``K_tau`` [N·m/A], (n,).
+        friction: the prior friction: its ``alpha`` [s/rad] is kept, ``S`` and viscous
+            are fitted.
+        basis: the dynamic basis (default: derived from ``model``).
+        period: the excitation's period [s]; None to detect it.
+        detect_period: look for a period when none is given.
+        bandwidth: highest harmonic in the derivatives of a periodic motion [Hz].
+        window: zero-phase smoothing window of a non-periodic recording [s].
+        iterations: reweighting passes of the weighted least squares.
+        min_speed: every joint must move faster than this [rad/s].
+        min_acceleration: and accelerate above this [rad/s²].
+        max_condition: largest condition number of the (column-scaled) regression.
+        max_relative_error: largest standard error of a parameter relative to its value.
+        torque_floor: parameters whose torque is below this are not checked [N·m].
+
+    Returns:
+        A :class:`DynamicFit`.
+
+    Raises:
+        DimensionMismatch: shapes do not agree.
+        InvalidValue: a joint that barely moves or accelerates, an ill-conditioned
+            regression or a parameter the data does not determine (the message says which).
+    """
+    n = model.n
+    k = np.asarray(torque_constants, dtype=float).reshape(n)
+    data = excitation(t, q, dq, current, k, period=period, detect=detect_period,
+                      bandwidth=bandwidth, window=window)
+    _check_motion(model, data, min_speed, min_acceleration)
+    b = DynamicBasis.from_model(model) if basis is None else basis
+    y_b, offset = b.regressor_and_offset(model, data.q, data.dq, data.ddq)
+    design = np.concatenate([y_b, friction_regressor(data.dq, k, friction.alpha)], axis=2)
+    target = data.tau - offset
+    names = (*b.names(model), *(f'{j}.S' for j in model.joint_names),
+             *(f'{j}.viscous' for j in model.joint_names))
+    coef, cov, cond, sigma = _weighted_fit(design, target, iterations)
+    if cond > max_condition:
+        _refuse_ill_conditioned(model, design, names, cond, max_condition)
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    _check_errors(names, design, coef, std, max_relative_error, torque_floor)
+    resid = target - design @ coef
+    reg = Regression(names=names, value=coef, std_error=std, unit='mixed',
+                     condition_number=cond, r2=r_squared(target.reshape(-1), resid.reshape(-1)),
+                     rms=float(np.sqrt(np.mean(resid ** 2))), residual_unit='N·m',
+                     samples=int(resid.size))
+    fric, notes = _friction(model, coef[b.size:], std[b.size:], friction.alpha)
+    arm_rows = np.searchsorted(b.base_columns, 10 * n + np.arange(n))
+    pi = b.equivalent_parameters(b.nominal_parameters(model), coef[:b.size])
+    is_base = np.isin(10 * n + np.arange(n), b.base_columns)
+    arm_std = np.where(is_base, std[np.minimum(arm_rows, b.size - 1)], math.nan)
+    return DynamicFit(basis=b, regression=reg, friction=fric, armature=np.array(pi[10 * n:]),
+                      armature_std=arm_std, joint_rms=np.sqrt(np.mean(resid ** 2, axis=0)),
+                      noise_std=sigma, data=data.to_dict(), notes=notes)
+
+
+def _friction(model: RobotModel, values: FloatArray, std: FloatArray,
+              alpha: FloatArray) -> tuple[FrictionParameters, tuple[str, ...]]:
+    """Return the fitted friction; a viscous term negative within 3 standard errors is 0."""
+    n = model.n
+    s, visc = values[:n].copy(), values[n:].copy()
+    notes = []
+    for name, arr, err, unit in (('S', s, std[:n], 'A'), ('viscous', visc, std[n:],
+                                                          'N·m·s/rad')):
+        for j in np.flatnonzero(arr < 0.0):
+            joint = model.joint_names[j]
+            if arr[j] < -3.0 * err[j]:
+                raise InvalidValue(f'dynamics bag: {joint}.{name}', f'{arr[j]:.3g} {unit}',
+                                   'a friction that opposes the motion (check the torque '
+                                   'constant\'s sign and the current\'s unit)')
+            notes.append(f'{joint}: {name} {arr[j]:.2g} {unit} is zero within its standard '
+                         f'error; set to 0')
+            arr[j] = 0.0
+    return FrictionParameters.create(n, s, alpha, visc), tuple(notes)
+
+
+@dataclass(frozen=True)
+class DynamicValidation:
+    """Torque prediction on a held-out recording: the identified model beside the nominal one.
+
+    Attributes:
+        joint_names: model joint order.
+        identified_rms: RMS of ``K_tau i`` less the identified model's torque [N·m], (n,).
+        nominal_rms: the same for the URDF's inverse dynamics plus the prior friction, (n,).
+        data: how the held-out data was prepared.
+    """
+
+    joint_names: tuple[str, ...]
+    identified_rms: FloatArray
+    nominal_rms: FloatArray
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the figures, JSON-ready."""
+        return {'joint_names': list(self.joint_names),
+                'identified_rms_Nm': finite_or_none(self.identified_rms),
+                'nominal_rms_Nm': finite_or_none(self.nominal_rms), **self.data}
+
+
+def validate_dynamics(
+    fit: DynamicFit,
+    model: RobotModel,
+    t: ArrayLike,
+    q: ArrayLike,
+    dq: ArrayLike,
+    current: ArrayLike,
+    torque_constants: ArrayLike,
+    nominal_friction: FrictionParameters | None,
+    *,
+    period: float | None = None,
+    detect_period: bool = True,
+    bandwidth: float | None = 10.0,
+    window: float = 0.05,
+) -> DynamicValidation:
+    """Return the torque RMS per joint on a held-out recording, identified and nominal.
+
+    The held-out data is prepared as for the fit (period-averaged when periodic). The
+    identified torque is the equivalent model's inverse dynamics plus the identified
+    friction; the nominal one the URDF's plus ``nominal_friction`` (if any).
+
+    Args:
+        fit: the identification.
+        model: the robot model (URDF).
+        t, q, dq, current: the held-out recording (see :func:`identify_dynamics`).
+        torque_constants: ``K_tau`` [N·m/A], (n,).
+        nominal_friction: the friction the nominal model is compared with, or None.
+        period, detect_period, bandwidth, window: the preparation (see :func:`excitation`).
+    """
+    k = np.asarray(torque_constants, dtype=float).reshape(model.n)
+    data = excitation(t, q, dq, current, k, period=period, detect=detect_period,
+                      bandwidth=bandwidth, window=window)
+    f = fit.friction
+    identified = (fit.model(model).inverse_dynamics(data.q, data.dq, data.ddq)
+                  + sigmoid_friction(data.dq, k, f.s, f.alpha, f.viscous))
+    nominal = model.inverse_dynamics(data.q, data.dq, data.ddq)
+    if nominal_friction is not None:
+        g = nominal_friction
+        nominal = nominal + sigmoid_friction(data.dq, k, g.s, g.alpha, g.viscous)
+
+    def rms(pred: FloatArray) -> FloatArray:
+        return np.asarray(np.sqrt(np.mean((data.tau - pred) ** 2, axis=0)))
+
+    return DynamicValidation(model.joint_names, rms(identified), rms(nominal), data.to_dict())
