@@ -12,6 +12,11 @@ default). The steps run in the order that works when everything is unknown: fric
 current units, needs nothing), torque constants (payload differences at fixed postures, need
 nothing), gravity (needs both). See :mod:`nullspace_collision.core.identification`.
 
+``--dynamics BAG`` adds the dynamic identification (base inertial parameters, armatures,
+friction) from a fast excitation, periodic (``--period S`` or detected) or not, after the other
+steps (it needs the torque constants and the friction steepness); ``--validate BAG`` reports
+the torque RMS per joint of the identified and of the nominal model on a held-out recording.
+
 Prints every estimate with its standard error and the condition number of each regression;
 ``--json`` prints the same as JSON. Data that cannot determine the parameters is refused with
 a message that says which motion is missing.
@@ -21,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import json
 import math
 from pathlib import Path
@@ -36,6 +41,7 @@ from .. import __version__
 from ..arrays import FloatArray
 from ..compensation_file import (
     CompensationParameters,
+    DynamicsParameters,
     PayloadSegment,
     kinematics_fingerprint,
     load_compensation,
@@ -46,14 +52,18 @@ from ..compensation_file import (
 from ..config import HeldStderr
 from ..core.compensation import FrictionParameters, GravityBasis
 from ..core.identification import (
+    DynamicFit,
+    DynamicValidation,
     FrictionFit,
     GravityFit,
     TorqueConstantFit,
     finite_or_none,
+    identify_dynamics,
     identify_friction,
     identify_gravity,
     identify_torque_constants,
     smoothed_derivative,
+    validate_dynamics,
 )
 from ..core.model import RobotModel
 from ..exceptions import BagFormatError, ConfigError, InvalidValue
@@ -209,6 +219,8 @@ class IdentifyResult:
         gravity: the gravity fit, or None.
         prior: the prior used.
         notes: remarks for the user (joints kept at the prior, differentiated velocities).
+        dynamics: the dynamic fit, or None.
+        validation: its check on a held-out recording, or None.
     """
 
     parameters: CompensationParameters
@@ -217,6 +229,8 @@ class IdentifyResult:
     gravity: GravityFit | None
     prior: Prior
     notes: tuple[str, ...] = field(default=())
+    dynamics: DynamicFit | None = None
+    validation: DynamicValidation | None = None
 
 
 def identify(
@@ -232,8 +246,11 @@ def identify(
     reversal_speed: float = 0.05,
     margin: float = 0.1,
     urdf_name: str = '',
+    dynamics: Recording | None = None,
+    validation: Recording | None = None,
+    period: float | None = None,
 ) -> IdentifyResult:
-    """Run the identification steps given data for: friction, torque constants, gravity.
+    """Run the steps given data for: friction, torque constants, gravity, dynamics.
 
     Args:
         model: the robot model (URDF).
@@ -247,6 +264,9 @@ def identify(
         reversal_speed: the gravity step's reversal exclusion speed [rad/s].
         margin: the gravity step's exclusion margin [s].
         urdf_name: the URDF's file name, for the parameters file.
+        dynamics: a fast excitation of every joint (currents), for the dynamic fit.
+        validation: a held-out recording to check the dynamic fit on.
+        period: the period of the dynamic excitations [s] (None: detected).
 
     Returns:
         An :class:`IdentifyResult`.
@@ -256,10 +276,12 @@ def identify(
         InvalidValue: data that cannot determine the parameters (says what is missing).
     """
     recordings = {'friction': friction, 'torque_constants': torque_constants,
-                  'gravity': gravity}
+                  'gravity': gravity, 'dynamics': dynamics}
     if all(rec is None for rec in recordings.values()):
-        raise ConfigError('identify: nothing to do; give --friction, --torque-constants '
-                          'and/or --gravity recordings')
+        raise ConfigError('identify: nothing to do; give --friction, --torque-constants, '
+                          '--gravity and/or --dynamics recordings')
+    if validation is not None and dynamics is None:
+        raise ConfigError('--validate: needs --dynamics (it checks the dynamic fit)')
     basis = GravityBasis.from_model(model)
     notes = [f'{rec.name}: no velocities in the bag; differentiated the positions (centred, '
              f'{VELOCITY_WINDOW * 1e3:.0f} ms window)' for rec in recordings.values()
@@ -288,14 +310,71 @@ def identify(
         g_fit = identify_gravity(model, gravity.t, gravity.q, gravity.dq, gravity.effort,
                                  constants, friction_params, basis=basis,
                                  reversal_speed=reversal_speed, margin=margin)
-    fits = (fric_fit, k_fit, g_fit)
+    # 4. dynamics (needs torque constants and the friction steepness)
+    d_fit, check = _dynamic_step(model, dynamics, validation, constants, friction_params,
+                                 period)
+    if d_fit is not None:
+        notes.extend(d_fit.notes)
+        friction_params = d_fit.friction
+    fits = (fric_fit, k_fit, g_fit, d_fit)
     statistics = {key: {'bag': rec.name, **fit.to_dict()}
                   for (key, rec), fit in zip(recordings.items(), fits, strict=True)
                   if rec is not None and fit is not None}
+    if check is not None and validation is not None:
+        statistics['validation'] = {'bag': validation.name, **check.to_dict()}
     identified = np.zeros(model.n, dtype=bool) if k_fit is None else k_fit.identified
     params = _parameters(model, constants, identified, friction_params, g_fit, prior,
                          statistics, recordings, urdf_name)
-    return IdentifyResult(params, fric_fit, k_fit, g_fit, prior, tuple(notes))
+    if d_fit is not None:
+        params = _with_dynamics(model, params, d_fit, g_fit is None)
+    return IdentifyResult(params, fric_fit, k_fit, g_fit, prior, tuple(notes), d_fit, check)
+
+
+def _dynamic_step(model: RobotModel, recording: Recording | None,
+                  validation: Recording | None, constants: FloatArray,
+                  friction: FrictionParameters | None, period: float | None
+                  ) -> tuple[DynamicFit | None, DynamicValidation | None]:
+    """Identify the dynamics from ``recording`` and check them on ``validation``, if given.
+
+    Raises:
+        ConfigError: no friction steepness to start from.
+    """
+    if recording is None:
+        return None, None
+    if friction is None:
+        raise ConfigError('--dynamics: needs the friction steepness alpha: give --friction, '
+                          'or a --prior with friction parameters')
+    rec = recording
+    fit = identify_dynamics(model, rec.t, rec.q, rec.dq, rec.effort, constants, friction,
+                            period=period)
+    fit = replace(fit, data={'bag': rec.name, 'velocity': rec.velocity_source, **fit.data})
+    check = None
+    if validation is not None:
+        v = validation
+        check = validate_dynamics(fit, model, v.t, v.q, v.dq, v.effort, constants, friction,
+                                  period=period)
+    return fit, check
+
+
+def _with_dynamics(model: RobotModel, params: CompensationParameters, fit: DynamicFit,
+                   fill_gravity: bool) -> CompensationParameters:
+    """Return ``params`` with the dynamics section (and, if asked, the gravity it implies)."""
+    section = DynamicsParameters(
+        basis=fit.basis, parameters=_readonly(fit.parameters),
+        std_error=_readonly(fit.std_error), names=fit.basis.names(model),
+        armature=_readonly(fit.armature), condition_number=fit.regression.condition_number,
+        data=dict(fit.data))
+    changes: dict[str, Any] = {'dynamics': section}
+    if fill_gravity:
+        # The equivalent model's gravity is the identified one; its static base parameters
+        # let the static detector use it too.
+        basis = GravityBasis.from_model(model)
+        pi = fit.basis.equivalent_parameters(fit.basis.nominal_parameters(model),
+                                             fit.parameters)
+        changes.update(gravity_basis=basis,
+                       gravity_parameters=_readonly(basis.base_parameters(pi[:10 * model.n])),
+                       gravity_names=basis.names(model))
+    return params.replace(**changes)
 
 
 def _torque_constant_step(model: RobotModel, recording: Recording | None,
@@ -328,7 +407,7 @@ def _parameters(model: RobotModel, constants: FloatArray, identified: Any,
         basis, theta = gravity.basis, gravity.parameters
     provenance = {
         'tool': f'nullspace-collision identify {__version__}',
-        'order': 'friction, torque constants, gravity',
+        'order': 'friction, torque constants, gravity, dynamics',
         'prior': prior.source,
         'inputs': {key: rec.name for key, rec in recordings.items() if rec is not None},
     }
@@ -410,9 +489,40 @@ def format_report(result: IdentifyResult, model: RobotModel) -> str:
         lines.append(f'  RMS per joint [N·m]: {rms}')
         for value, std, name in zip(reg.value, reg.std_error, reg.names, strict=True):
             lines.append(f'  {value:>+10.5f} ± {std:.1g} kg·m  {name}')
+    if result.dynamics is not None:
+        lines.extend(_dynamics_report(result.dynamics, result.validation, model))
     for note in result.notes:
         lines.append(f'note: {note}')
     return '\n'.join(lines)
+
+
+def _dynamics_report(fit: DynamicFit, check: DynamicValidation | None,
+                     model: RobotModel) -> list[str]:
+    """Return the report lines of the dynamic fit and its validation."""
+    reg, data = fit.regression, fit.data
+    how = (f'averaged over {data["periods"]} periods of {data["period_s"]:.4g} s'
+           if data.get('period_s') else 'not periodic: filtered')
+    lines = [f'Step 4, dynamics: {fit.basis.size} base parameters + {2 * model.n} friction, '
+             f'{reg.samples} joint samples ({how}); condition number '
+             f'{reg.condition_number:.1f}, R² {reg.r2:.5f}']
+    lines.append(f'  {"joint":<8} {"armature [kg·m²]":<20} {"S [A]":<18} '
+                 f'{"b [N·m·s/rad]":<18} {"RMS [N·m]":>9}')
+    size, n = fit.basis.size, model.n
+    std = reg.std_error
+    for j, name in enumerate(model.joint_names):
+        lines.append(f'  {name:<8} {_pm(fit.armature[j], fit.armature_std[j]):<20} '
+                     f'{_pm(fit.friction.s[j], std[size + j]):<18} '
+                     f'{_pm(fit.friction.viscous[j], std[size + n + j], 3):<18} '
+                     f'{fit.joint_rms[j]:>9.4f}')
+    for value, err, name in zip(reg.value[:size], std[:size], reg.names[:size], strict=True):
+        lines.append(f'  {value:>+11.5f} ± {err:.1g}  {name}')
+    if check is not None:
+        lines.append('  validation on the held-out recording, torque RMS [N·m]:')
+        lines.append(f'  {"joint":<8} {"identified":>10} {"nominal URDF":>13}')
+        for j, name in enumerate(model.joint_names):
+            lines.append(f'  {name:<8} {check.identified_rms[j]:>10.4f} '
+                         f'{check.nominal_rms[j]:>13.4f}')
+    return lines
 
 
 def result_to_dict(result: IdentifyResult, model: RobotModel) -> dict[str, Any]:
@@ -432,6 +542,17 @@ def result_to_dict(result: IdentifyResult, model: RobotModel) -> dict[str, Any]:
     if params.gravity_parameters is not None:
         out['gravity'] = {'parameters': finite_or_none(params.gravity_parameters),
                           'names': list(params.gravity_names)}
+    if result.dynamics is not None:
+        fit = result.dynamics
+        out['dynamics'] = {'parameters': finite_or_none(fit.parameters),
+                           'std_error': finite_or_none(fit.std_error),
+                           'names': list(fit.basis.names(model)),
+                           'armature': finite_or_none(fit.armature),
+                           'armature_std': finite_or_none(fit.armature_std),
+                           'condition_number': float(fit.regression.condition_number),
+                           'joint_rms_Nm': finite_or_none(fit.joint_rms), 'data': fit.data}
+    if result.validation is not None:
+        out['validation'] = result.validation.to_dict()
     return out
 
 
@@ -452,6 +573,9 @@ def run(
     margin: float,
     as_json: bool,
     out: TextIO | None = None,
+    dynamics: str | None = None,
+    validate: str | None = None,
+    period: float | None = None,
 ) -> int:
     """Read the bags, identify, print, and write the parameters file; return the exit code."""
     stream = sys.stdout if out is None else out
@@ -472,11 +596,13 @@ def run(
     names = model.joint_names
     recs = {key: (Recording.from_bag(path, names, topic) if path is not None else None)
             for key, path in (('friction', friction), ('torque_constants', torque_constants),
-                              ('gravity', gravity))}
+                              ('gravity', gravity), ('dynamics', dynamics),
+                              ('validation', validate))}
     result = identify(model, friction=recs['friction'], torque_constants=recs['torque_constants'],
                       payloads=segments, gravity=recs['gravity'], prior=prior_values,
                       offset=offset, keep=keep, reversal_speed=reversal_speed, margin=margin,
-                      urdf_name=urdf_path.name)
+                      urdf_name=urdf_path.name, dynamics=recs['dynamics'],
+                      validation=recs['validation'], period=period)
     if output is not None:
         save_compensation(output, result.parameters)
     if as_json:
@@ -497,11 +623,14 @@ def command(args: argparse.Namespace) -> int:
                              ('--margin', args.margin, 0.0)):
         if not (math.isfinite(value) and value >= low):
             raise InvalidValue(name, value, f'a number >= {low:g}')
+    if args.period is not None and not (math.isfinite(args.period) and args.period > 0.0):
+        raise InvalidValue('--period', args.period, 'a period > 0 [s]')
     return run(friction=args.friction, torque_constants=args.torque_constants,
                payloads=args.payloads, gravity=args.gravity, output=args.output,
                prior=args.prior, urdf=args.urdf, topic=args.topic, offset=args.offset,
                keep=keep, reversal_speed=args.reversal_speed, margin=args.margin,
-               as_json=bool(args.json))
+               as_json=bool(args.json), dynamics=args.dynamics, validate=args.validate,
+               period=args.period)
 
 
 def register(subparsers: Any) -> None:
@@ -523,6 +652,16 @@ def register(subparsers: Any) -> None:
                              'start, end [s after the first joint state], mass [kg], com [m]')
     parser.add_argument('--gravity', metavar='BAG',
                         help='slow motion of every joint through many postures')
+    parser.add_argument('--dynamics', metavar='BAG',
+                        help='a fast excitation of every joint (a periodic multi-sine is '
+                             'best): identifies the base inertial parameters, armatures and '
+                             'friction for the dynamic detector')
+    parser.add_argument('--period', type=float, metavar='S',
+                        help='period of the --dynamics excitation [s] (default: detected; '
+                             'not periodic: filtered instead of averaged)')
+    parser.add_argument('--validate', metavar='BAG',
+                        help='a held-out recording: torque RMS per joint of the identified '
+                             'dynamics beside the nominal URDF')
     parser.add_argument('-o', '--output', metavar='FILE',
                         help='write the identified parameters here (YAML)')
     parser.add_argument('--prior', metavar='FILE',

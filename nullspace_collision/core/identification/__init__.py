@@ -34,6 +34,11 @@ Each fit reports estimates with standard errors, the condition number of its reg
 parameters (a joint that never moves, too few postures, a payload that loads no joint) raises
 :class:`~nullspace_collision.exceptions.InvalidValue` saying what motion is missing.
 
+A fourth step for the dynamic detector, :func:`identify_dynamics` (:mod:`.dynamics`), fits the
+base inertial parameters of :math:`M(q)`, :math:`C(q, \dot q)`, :math:`g(q)`, the rotor
+inertias (armatures) and the friction in one weighted least squares from a fast, preferably
+periodic excitation (:mod:`.dynamic_model` holds the regressor and the equivalent model).
+
 One module per step (:mod:`.friction`, :mod:`.torque_constants`, :mod:`.gravity`) and what
 they share: :mod:`.regression` (the least squares and :class:`Regression`) and :mod:`.signals`
 (input checks, the offline derivative, where joints move). The public names are re-exported
@@ -42,10 +47,31 @@ here.
 
 from __future__ import annotations
 
+from .dynamic_model import (
+    DYNAMIC_REGRESSOR,
+    DynamicBasis,
+    dynamic_regressor,
+    equivalent_model,
+    friction_regressor,
+)
+from .dynamics import (
+    DynamicFit,
+    DynamicValidation,
+    Excitation,
+    excitation,
+    identify_dynamics,
+    validate_dynamics,
+)
 from .friction import FrictionFit, JointFrictionFit, identify_friction
 from .gravity import GravityFit, identify_gravity
 from .regression import MAX_CONDITION, Regression, finite_or_none
-from .signals import active_motion, dynamic_torque, reversal_mask, smoothed_derivative
+from .signals import (
+    active_motion,
+    detect_period,
+    dynamic_torque,
+    reversal_mask,
+    smoothed_derivative,
+)
 from .torque_constants import (
     TorqueConstantFit,
     identify_torque_constants,
@@ -54,15 +80,26 @@ from .torque_constants import (
 )
 
 __all__ = [
+    'DYNAMIC_REGRESSOR',
     'MAX_CONDITION',
+    'DynamicBasis',
+    'DynamicFit',
+    'DynamicValidation',
+    'Excitation',
     'FrictionFit',
     'GravityFit',
     'JointFrictionFit',
     'Regression',
     'TorqueConstantFit',
     'active_motion',
+    'detect_period',
+    'dynamic_regressor',
     'dynamic_torque',
+    'equivalent_model',
+    'excitation',
     'finite_or_none',
+    'friction_regressor',
+    'identify_dynamics',
     'identify_friction',
     'identify_gravity',
     'identify_torque_constants',
@@ -70,4 +107,5 @@ __all__ = [
     'posture_labels',
     'reversal_mask',
     'smoothed_derivative',
+    'validate_dynamics',
 ]

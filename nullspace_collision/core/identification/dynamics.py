@@ -32,12 +32,12 @@ from .regression import MAX_CONDITION, Regression, finite_or_none, least_squares
 from .signals import (
     centred_mean,
     check_recording,
-    detect_period as find_period,
     motion_span,
     period_average,
     smoothed_derivative,
     spectral_derivatives,
 )
+from .signals import detect_period as find_period
 
 __all__ = [
     'DynamicFit',
@@ -406,10 +406,16 @@ def validate_dynamics(
     Args:
         fit: the identification.
         model: the robot model (URDF).
-        t, q, dq, current: the held-out recording (see :func:`identify_dynamics`).
+        t: times of the held-out recording [s], (T,).
+        q: its positions [rad], (T, n).
+        dq: its velocities [rad/s], (T, n).
+        current: its motor currents [A], (T, n).
         torque_constants: ``K_tau`` [N·m/A], (n,).
         nominal_friction: the friction the nominal model is compared with, or None.
-        period, detect_period, bandwidth, window: the preparation (see :func:`excitation`).
+        period: the recording's period [s]; None to detect it.
+        detect_period: look for a period when none is given.
+        bandwidth: highest harmonic in the derivatives of a periodic motion [Hz].
+        window: zero-phase smoothing window of a non-periodic recording [s].
     """
     k = np.asarray(torque_constants, dtype=float).reshape(model.n)
     data = excitation(t, q, dq, current, k, period=period, detect=detect_period,
