@@ -12,11 +12,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from conftest import example_robot_urdf
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import example_robot_urdf
 from nullspace_collision import cli
 from nullspace_collision.compensation_file import (
     CompensationParameters,
@@ -167,7 +167,7 @@ def test_regressor_times_parameters_is_rnea_with_armature(model: RobotModel,
 
 @pytest.mark.parametrize('robot', ['xarm6', 'panda'])
 def test_equivalent_model_is_the_base_regressor_exactly(robot: str) -> None:
-    """rnea of the equivalent model = Y_b theta_b + offset (1e-9 relative); M, C, g agree."""
+    """Rnea of the equivalent model = Y_b theta_b + offset (1e-9 relative); M, C, g agree."""
     m = (RobotModel.from_urdf(URDF) if robot == 'xarm6'
          else RobotModel.from_urdf(example_robot_urdf('panda.urdf'), 'panda_link8'))
     b = DynamicBasis.from_model(m)
@@ -355,7 +355,7 @@ def test_cli_identifies_dynamics_from_bags(tmp_path: Path, model: RobotModel,
                                            recordings: dict[str, tuple[np.ndarray, ...]],
                                            prior: FrictionParameters,
                                            capsys: pytest.CaptureFixture[str]) -> None:
-    """identify --dynamics --validate --json writes a version-2 file and the validation."""
+    """Identify --dynamics --validate --json writes a version-2 file and the validation."""
     t, q, _, cur, _ = recordings['fit']
     fit_bag = _bag(tmp_path / 'excitation', model, t, q, cur)
     t2, q2, _, cur2, _ = recordings['held_out']
