@@ -524,20 +524,33 @@ def build_pipeline(config: DetectorConfig, model: RobotModel | None = None) -> D
     detector = CollisionDetector(config.threshold, config.debounce_samples, config.latch)
     return DetectionPipeline(model, estimator, projector, detector,
                              task_frame=config.task_frame, gain_limit=config.gain_limit,
-                             observer=build_observer(config, estimator))
+                             observer=build_observer(config, model))
 
 
-def build_observer(config: DetectorConfig, estimator: TorqueEstimator) -> MomentumObserver | None:
+def build_observer(config: DetectorConfig, model: RobotModel) -> MomentumObserver | None:
     """Return the momentum observer of ``dynamics: momentum_observer`` (else None).
 
-    It uses the inertia of the estimator's model: the identified dynamics when the
-    parameters file has them, else the URDF's. A gap in the input longer than
-    ``stale_timeout`` restarts it.
+    Its inertia and Coriolis matrices are the identified dynamics when
+    ``gravity_parameters`` holds them (``identify --dynamics``), else the URDF's (which lack
+    the motors' armature: the diagnostics say which, ``observer model``). A gap in the input
+    longer than ``stale_timeout`` restarts it.
+
+    Raises:
+        ConfigError: the identified dynamics do not fit the model.
     """
     if config.dynamics != 'momentum_observer':
         return None
-    return MomentumObserver(estimator.model, config.observer_gain,
-                            max_gap=config.stale_timeout)
+    dynamic = model
+    if config.gravity_compensation == 'identified':
+        from .compensation_file import load_compensation
+
+        parameters = load_compensation(config.gravity_parameters)
+        if parameters.dynamics is not None:
+            try:
+                dynamic = parameters.dynamic_model(model)
+            except ConfigError as err:
+                raise ConfigError(f'gravity_parameters: {err}') from err
+    return MomentumObserver(dynamic, config.observer_gain, max_gap=config.stale_timeout)
 
 
 def config_fields() -> tuple[str, ...]:

@@ -136,6 +136,7 @@ class DetectorDiagnostics:
         if observer is not None:
             stat.add('observer_gain [1/s]', f'{cfg.observer_gain:g}')
             stat.add('observer restarts', str(observer.state.restarts))
+            stat.add('observer model', observer.model.source)
 
     def input_rate(self, stat: TaskStatus) -> None:
         """WARN while the input rate is below ``min_rate``."""
