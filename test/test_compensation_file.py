@@ -15,13 +15,9 @@ import yaml
 
 from nullspace_collision.compensation_file import (
     CompensationParameters,
-    PayloadSegment,
     kinematics_fingerprint,
     load_compensation,
-    load_payloads,
-    payload_arrays,
     save_compensation,
-    save_payloads,
 )
 from nullspace_collision.core.compensation import (
     FrictionParameters,
@@ -30,6 +26,12 @@ from nullspace_collision.core.compensation import (
 )
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.exceptions import ConfigError
+from nullspace_collision.payload_file import (
+    PayloadSegment,
+    load_payloads,
+    payload_arrays,
+    save_payloads,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 URDF = REPO / 'config' / 'xarm6.urdf'

@@ -23,9 +23,7 @@ from nullspace_collision import cli
 from nullspace_collision.calibration import calibration_from_norms
 from nullspace_collision.commands.calibrate import write_threshold
 from nullspace_collision.compensation_file import (
-    PayloadSegment,
     load_compensation,
-    save_payloads,
 )
 from nullspace_collision.core.compensation import GravityBasis, sigmoid_friction
 from nullspace_collision.core.identification import (
@@ -39,6 +37,7 @@ from nullspace_collision.core.identification import (
 )
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.exceptions import InvalidValue
+from nullspace_collision.payload_file import PayloadSegment, save_payloads
 
 REPO = Path(__file__).resolve().parents[1]
 URDF = REPO / 'config' / 'xarm6.urdf'

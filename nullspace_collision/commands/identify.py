@@ -42,15 +42,13 @@ from ..arrays import FloatArray
 from ..compensation_file import (
     CompensationParameters,
     DynamicsParameters,
-    PayloadSegment,
     kinematics_fingerprint,
     load_compensation,
-    load_payloads,
-    payload_arrays,
     save_compensation,
 )
 from ..config import HeldStderr
-from ..core.compensation import FrictionParameters, GravityBasis
+from ..core.basis import GravityBasis
+from ..core.compensation import FrictionParameters
 from ..core.identification import (
     DynamicFit,
     DynamicValidation,
@@ -67,6 +65,7 @@ from ..core.identification import (
 )
 from ..core.model import RobotModel
 from ..exceptions import BagFormatError, ConfigError, InvalidValue
+from ..payload_file import PayloadSegment, load_payloads, payload_arrays
 
 __all__ = [
     'IdentifyResult',

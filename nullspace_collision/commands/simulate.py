@@ -330,12 +330,12 @@ def write_payloads(run: SimRun, path: str | Path) -> Path:
     One segment per run of samples with the same payload (mass and centre of mass), from its
     first to its last sample, times in seconds after the first sample as ``identify``
     computes them from the stamps (not rounded: a rounded end can leave out a segment's last
-    sample), in the format of :func:`~nullspace_collision.compensation_file.load_payloads`.
+    sample), in the format of :func:`~nullspace_collision.payload_file.load_payloads`.
 
     Returns:
         The file written.
     """
-    from ..compensation_file import PayloadSegment, save_payloads
+    from ..payload_file import PayloadSegment, save_payloads
 
     t = (run.stamp_ns - run.stamp_ns[0]) * 1e-9
     key = np.column_stack([run.payload_mass, run.payload_com])

@@ -5,10 +5,10 @@ The public names of the core modules, for ``from nullspace_collision.core import
 module's own ``__all__`` lists the rest.
 """
 
-from .baselines import MomentumObserver, ResidualThresholdDetector, calibrate_joint_thresholds
+from .baselines import ResidualThresholdDetector, calibrate_joint_thresholds
+from .basis import GravityBasis, ParameterBasis
 from .compensation import (
     FrictionParameters,
-    GravityBasis,
     IdentifiedGravity,
     TorqueEstimator,
     VelocityEstimator,
@@ -21,6 +21,7 @@ from .detector import (
     DetectionPipeline,
     StepResult,
 )
+from .dynamics import MomentumObserver
 from .kinematics import Kinematics
 from .model import RobotModel
 from .nullspace import (
@@ -45,6 +46,7 @@ __all__ = [
     'Kinematics',
     'MomentumObserver',
     'NullSpaceProjector',
+    'ParameterBasis',
     'PlanarArm',
     'ResidualThresholdDetector',
     'RobotModel',

@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from ...arrays import FloatArray
 from ...exceptions import ConfigError, DimensionMismatch
-from ..compensation import ParameterBasis
+from ..basis import ParameterBasis
 from ..model import RobotModel
 
 __all__ = [

@@ -13,7 +13,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...arrays import BoolArray, FloatArray
 from ...exceptions import InvalidValue
-from ..compensation import FrictionParameters, GravityBasis
+from ..basis import GravityBasis
+from ..compensation import FrictionParameters
 from ..model import RobotModel
 from ..runs import true_runs
 from .regression import MAX_CONDITION, Regression, finite_or_none, least_squares, r_squared

@@ -12,7 +12,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...arrays import BoolArray, FloatArray
 from ...exceptions import InvalidValue
-from ..compensation import FrictionParameters, GravityBasis, IdentifiedGravity, sigmoid_friction
+from ..basis import GravityBasis
+from ..compensation import FrictionParameters, IdentifiedGravity, sigmoid_friction
 from ..model import RobotModel
 from .regression import MAX_CONDITION, Regression, finite_or_none, least_squares, r_squared
 from .signals import check_recording, dynamic_torque, reversal_mask, smoothed_derivative
