@@ -20,6 +20,7 @@ from .exceptions import NullspaceCollisionError
 COMMANDS: tuple[str, ...] = (
     'paper_table',
     'simulate',
+    'excitation',
     'identify',
     'calibrate',
     'analyze',
