@@ -675,10 +675,14 @@ def design_excitation(model: RobotModel, settings: ExcitationSettings,
     columns = base_columns(model, settings.friction_alpha)
     problem = _Problem(model, settings, limits.tightened(model, start), start, columns)
     rng = np.random.default_rng(int(settings.seed))
-    x0 = problem.scaled(rng.standard_normal(model.n * problem.param.free), grid, problem.limits)
+    # The search sees only its own grid, so it does not depend on the rate or the slow-down;
+    # the samples of the file are brought into the limits afterwards.
+    x0 = problem.scaled(rng.standard_normal(model.n * problem.param.free), np.zeros(0),
+                        problem.limits)
     result = minimize(problem.cost, x0, method='SLSQP', constraints=problem.constraints(),
                       options={'maxiter': int(settings.max_iterations), 'ftol': 1e-6})
     best = problem.scaled(np.asarray(result.x, dtype=float), grid, limits)
+    x0 = problem.scaled(x0, grid, limits)
     if problem.cost(best) > problem.cost(x0):
         best = x0
     series = problem.param.series(best).slowed(settings.slow_down)
