@@ -8,12 +8,14 @@ from functools import cache
 import io
 import math
 from pathlib import Path
+import shlex
 
 from conftest import URDF, example_robot_urdf
 import numpy as np
 import pytest
 
 from nullspace_collision import cli
+from nullspace_collision.commands import excitation as excitation_command
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.exceptions import ConfigError, InvalidValue
 from nullspace_collision.excitation import (
@@ -338,3 +340,35 @@ def test_command_rejects_bad_options_with_one_line(tmp_path: Path, capsys, args:
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and option in err and 'Traceback' not in err
     assert not out.exists()
+
+
+def test_command_comment_reproduces_the_options() -> None:
+    """The file's command line parses back to the same options, negative lists included."""
+    argv = ['excitation', '-o', 'out dir/x.csv', '--start=-1.2345678901,0,-0.7,0,1,1.5708',
+            '--box=-0.4,0.4,-0.1,0.7,0.1,0.8', '--min-height', 'none', '--rate', '250',
+            '--max-acceleration', '8,9,10,11,12,13', '--seed', '3', '--slow-down', '2.5']
+    parser = cli.build_parser()
+    args = parser.parse_args(argv)
+    line = excitation_command._command_line(args, args.defaults)
+    words = shlex.split(line)
+    assert words[:2] == ['nullspace-collision', 'excitation']
+    again = parser.parse_args(words[1:])
+    for name in ('output', 'start', 'box', 'min_height', 'rate', 'max_acceleration', 'seed',
+                 'slow_down', 'period', 'harmonics', 'urdf'):
+        assert getattr(again, name) == getattr(args, name), name
+
+
+@pytest.mark.parametrize('rate', [100, 250])
+def test_shipped_trajectories_follow_the_format_and_the_limits(rate: int) -> None:
+    """A shipped file is the default command's, starts at rest and meets the default limits."""
+    path = URDF.parent / 'excitation' / f'xarm6_{rate}hz.csv'
+    traj = read_trajectory(path)
+    assert traj.rate_hz == rate and traj.period == 10.0 and traj.t.size == 10 * rate
+    assert traj.comments['command'] == (f'nullspace-collision excitation -o '
+                                        f'config/excitation/xarm6_{rate}hz.csv --rate {rate}')
+    assert np.array_equal(traj.q[0], START6) and not np.any(traj.dq[0]) and not np.any(
+        traj.ddq[0])
+    settings = ExcitationSettings(start=START6, box=BOX6, min_height=0.1)
+    _check_limits(xarm6(), settings, traj)
+    assert float(traj.comments['condition_number']) < 0.1 * float(
+        traj.comments['naive_condition_number'])

@@ -85,6 +85,25 @@ def _numbers(text: str) -> tuple[float, ...]:
     return values
 
 
+def _height(text: str) -> float | None:
+    """Parse a height [m] or ``none`` (an argparse type)."""
+    if text.strip().lower() == 'none':
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{text!r} is invalid, expected a height [m] or none')
+    return value
+
+
+def _number(value: float) -> str:
+    """Return ``value`` short (``%g``) if that reads back exactly, else as ``repr``."""
+    short = f'{value:g}'
+    return short if float(short) == value else repr(float(value))
+
+
 def _as_option(err: InvalidValue | DimensionMismatch) -> Exception:
     """Return ``err`` with the settings field replaced by the command-line option."""
     option = _OPTIONS.get(err.field)
@@ -169,7 +188,8 @@ def _comments(excitation: Excitation, settings: ExcitationSettings, urdf: str, t
         'command': command_line,
         'generator': f'nullspace_collision {__version__} excitation (finite Fourier series, '
                      f'SLSQP on the condition number)',
-        'urdf': Path(urdf).name, 'tip_frame': tip, 'start': numbers(settings.start),
+        'urdf': Path(urdf).name, 'tip_frame': tip,
+        'start': ' '.join(repr(float(v)) for v in settings.start),
         'harmonics': str(settings.harmonics), 'optimised_period': repr(settings.period),
         'slow_down': repr(settings.slow_down), 'seed': str(settings.seed),
         'speed_factor': repr(settings.speed_factor),
@@ -194,7 +214,7 @@ def _comments(excitation: Excitation, settings: ExcitationSettings, urdf: str, t
 def _command_line(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> str:
     """Return the command that reproduces this run (options that differ from the defaults)."""
     words = ['nullspace-collision', 'excitation', '-o', str(args.output), '--rate',
-             f'{args.rate:g}']
+             _number(args.rate)]
     for option, dest in (('--urdf', 'urdf'), ('--tip-frame', 'tip_frame'),
                          ('--start', 'start'), ('--box', 'box'), ('--min-height', 'min_height'),
                          ('--wrist-frame', 'wrist_frame'), ('--period', 'period'),
@@ -205,11 +225,16 @@ def _command_line(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> 
                          ('--friction-alpha', 'friction_alpha'), ('--seed', 'seed'),
                          ('--iterations', 'iterations'), ('--slow-down', 'slow_down')):
         value = getattr(args, dest)
-        if value is None or value == parser_defaults.get(dest):
+        if value == parser_defaults.get(dest):
             continue
-        text = ','.join(f'{v:g}' for v in value) if isinstance(value, tuple) else (
-            f'{value:g}' if isinstance(value, float) else str(value))
-        words += [option, text]
+        if value is None:  # --min-height none: the only None that is not a default
+            words += [option, 'none']
+            continue
+        text = ','.join(_number(v) for v in value) if isinstance(value, tuple) else (
+            _number(value) if isinstance(value, float) else str(value))
+        # A value that starts with a minus sign is written --option=value (else argparse
+        # reads it as an option).
+        words += [f'{option}={text}'] if text.startswith('-') else [option, text]
     return shlex.join(words)
 
 
@@ -225,7 +250,7 @@ def _settings(args: argparse.Namespace, default_urdf: bool) -> ExcitationSetting
             start=tuple(start), period=args.period, harmonics=args.harmonics,
             max_acceleration=accel[0] if len(accel) == 1 else tuple(accel),
             speed_factor=args.speed_factor, position_margin=args.position_margin, box=box,
-            min_height=None if args.min_height < 0 else args.min_height,
+            min_height=args.min_height,
             wrist_frame=args.wrist_frame, friction_alpha=args.friction_alpha, seed=args.seed,
             max_iterations=args.iterations, slow_down=args.slow_down)
     except (InvalidValue, DimensionMismatch) as err:
@@ -326,10 +351,11 @@ def register(subparsers: Any) -> None:
              f'{",".join(f"{v:g}" for v in DEFAULT_START)}; required with --urdf)')
     add('--box', type=_numbers, metavar='XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX',
         help=f'box the TCP and the wrist stay in, base frame [m] (default for the xArm 6: '
-             f'{",".join(f"{v:g}" for v in DEFAULT_BOX)}; none with --urdf)')
-    add('--min-height', type=float, default=DEFAULT_MIN_HEIGHT, metavar='M',
-        help=f'least height of the TCP, wrist and joint origins above the base plane [m] '
-             f'(default {DEFAULT_MIN_HEIGHT:g}; negative: none)')
+             f'{",".join(f"{v:g}" for v in DEFAULT_BOX)}; none with --urdf; write '
+             f'--box=-0.5,... when the first value is negative)')
+    add('--min-height', type=_height, default=DEFAULT_MIN_HEIGHT, metavar='M',
+        help=f'least height of the TCP, wrist and joint origins above the base plane [m], or '
+             f'none (default {DEFAULT_MIN_HEIGHT:g})')
     add('--wrist-frame', help='the wrist frame (default: the second-to-last joint\'s)')
     add('--period', type=float, default=10.0, metavar='S',
         help='period of the optimised trajectory [s] (default 10)')
