@@ -37,7 +37,7 @@ a header ``t,q.<joint>...,dq.<joint>...,ddq.<joint>...`` and one row per sample 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 import math
 from pathlib import Path
@@ -652,13 +652,16 @@ def _check_start(model: RobotModel, limits: _Limits, settings: ExcitationSetting
 
 
 def design_excitation(model: RobotModel, settings: ExcitationSettings,
-                      rate_hz: float = 100.0) -> Excitation:
+                      rate_hz: float = 100.0,
+                      on_iteration: Callable[[int, float], None] | None = None) -> Excitation:
     """Optimise an excitation trajectory and sample it at ``rate_hz``.
 
     Args:
         model: the robot model (joint limits, velocity limits, kinematics, regressor).
         settings: the start, limits, workspace and search settings.
         rate_hz: sample rate of the result [Hz] (a whole number of samples a period).
+        on_iteration: called after each optimiser iteration with its number and the
+            condition number on the search grid (progress).
 
     Returns:
         The trajectory, its series, condition numbers and margins.
@@ -679,23 +682,30 @@ def design_excitation(model: RobotModel, settings: ExcitationSettings,
     # the samples of the file are brought into the limits afterwards.
     x0 = problem.scaled(rng.standard_normal(model.n * problem.param.free), np.zeros(0),
                         problem.limits)
+    count = iter(range(1, int(settings.max_iterations) + 1))
+
+    def report(x: FloatArray) -> None:
+        if on_iteration is not None:
+            on_iteration(next(count, int(settings.max_iterations)), math.exp(problem.cost(x)))
+
     result = minimize(problem.cost, x0, method='SLSQP', constraints=problem.constraints(),
-                      options={'maxiter': int(settings.max_iterations), 'ftol': 1e-6})
+                      options={'maxiter': int(settings.max_iterations), 'ftol': 1e-6},
+                      callback=report)
     best = problem.scaled(np.asarray(result.x, dtype=float), grid, limits)
     x0 = problem.scaled(x0, grid, limits)
     if problem.cost(best) > problem.cost(x0):
         best = x0
     series = problem.param.series(best).slowed(settings.slow_down)
     naive = problem.param.series(x0).slowed(settings.slow_down)
-    trajectory, cond = _sampled(model, limits, series, rate_hz, columns, settings)
-    _, naive_cond = _sampled(model, limits, naive, rate_hz, columns, settings)
+    trajectory, cond = _sampled(model, series, rate_hz, columns, settings)
+    _, naive_cond = _sampled(model, naive, rate_hz, columns, settings)
     q, dq, ddq = trajectory.q, trajectory.dq, trajectory.ddq
     return Excitation(trajectory, series, naive, cond, naive_cond,
                       _margins(model, limits, q, dq, ddq), columns, int(result.nit))
 
 
-def _sampled(model: RobotModel, limits: _Limits, series: FourierSeries, rate_hz: float,
-             columns: IntArray, settings: ExcitationSettings) -> tuple[Trajectory, float]:
+def _sampled(model: RobotModel, series: FourierSeries, rate_hz: float, columns: IntArray,
+             settings: ExcitationSettings) -> tuple[Trajectory, float]:
     """Return the samples of ``series`` (row 0 set exactly to the start, at rest) and cond."""
     t = _samples(series.period, rate_hz)
     q, dq, ddq = series.evaluate(t)

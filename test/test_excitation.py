@@ -3,9 +3,7 @@
 
 from __future__ import annotations
 
-import contextlib
 from functools import cache
-import io
 import math
 from pathlib import Path
 import shlex
@@ -292,14 +290,14 @@ def test_reader_rejects_a_malformed_file(tmp_path: Path, edit, message: str) -> 
 
 
 # -- the command -----------------------------------------------------------------------------
-def test_command_writes_the_file_and_the_plot(tmp_path: Path) -> None:
+def test_command_writes_the_file_and_the_plot(tmp_path: Path, capsys) -> None:
     """The command with --rate 250 writes a readable 250 Hz file, its plot and a summary."""
     out = tmp_path / 'x.csv'
     argv = ['excitation', '-o', str(out), '--rate', '250', '--period', '6', '--harmonics', '3',
-            '--iterations', '10']
-    stdout = io.StringIO()
-    with contextlib.redirect_stdout(stdout):
-        assert cli.main(argv) == 0
+            '--iterations', '10', '--progress']
+    assert cli.main(argv) == 0
+    printed = capsys.readouterr()
+    assert 'condition number' in printed.out and 'optimising [' in printed.err
     traj = read_trajectory(out)
     assert traj.rate_hz == 250.0 and traj.t.size == 1500
     assert traj.comments['command'] == ('nullspace-collision excitation -o ' + str(out)
@@ -308,7 +306,6 @@ def test_command_writes_the_file_and_the_plot(tmp_path: Path) -> None:
     assert float(traj.comments['condition_number']) < float(
         traj.comments['naive_condition_number'])
     assert out.with_suffix('.png').stat().st_size > 10_000
-    assert 'condition number' in stdout.getvalue()
     settings = ExcitationSettings(start=START6, box=BOX6, min_height=0.1, period=6.0,
                                   harmonics=3)
     _check_limits(xarm6(), settings, traj)

@@ -177,6 +177,27 @@ def plot_excitation(excitation: Excitation, lower: np.ndarray, upper: np.ndarray
 
 
 # -- the command -----------------------------------------------------------------------------
+class _Progress:
+    """One self-updating line on stderr while the optimiser runs (only when enabled)."""
+
+    def __init__(self, enabled: bool, total: int) -> None:
+        self.enabled, self.total = enabled, max(int(total), 1)
+        self._start = time.monotonic()
+
+    def update(self, iteration: int, condition: float) -> None:
+        if self.enabled:
+            filled = int(30 * iteration / self.total)
+            sys.stderr.write(f'\r\x1b[2Koptimising [{"#" * filled}{"." * (30 - filled)}] '
+                             f'{iteration}/{self.total} iterations, condition number '
+                             f'{condition:.4g}, {time.monotonic() - self._start:.1f} s')
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write('\r\x1b[2K')
+            sys.stderr.flush()
+
+
 def _comments(excitation: Excitation, settings: ExcitationSettings, urdf: str, tip: str,
               command_line: str) -> dict[str, str]:
     """Return the free ``# key: value`` comments of the trajectory file."""
@@ -291,12 +312,16 @@ def run(args: argparse.Namespace, defaults: dict[str, Any], out: TextIO | None =
         raise ConfigError(f'--tip-frame: {err}') from err
     settings = _settings(args, default_urdf)
     began = time.monotonic()
+    progress = _Progress(args.progress or sys.stderr.isatty(), settings.max_iterations)
     try:
-        excitation = design_excitation(model, settings, rate_hz=args.rate)
+        excitation = design_excitation(model, settings, rate_hz=args.rate,
+                                       on_iteration=progress.update)
     except (InvalidValue, DimensionMismatch) as err:
         raise _as_option(err) from err
     except UnknownName as err:
         raise ConfigError(f'--wrist-frame: {err}') from err
+    finally:
+        progress.close()
     seconds = time.monotonic() - began
     comments = _comments(excitation, settings, urdf, args.tip_frame,
                          _command_line(args, defaults))
@@ -383,5 +408,7 @@ def register(subparsers: Any) -> None:
     add('--plot', metavar='PNG', help='plot file (default: FILE with .png)')
     add('--no-plot', action='store_true', help='write no plot')
     add('--json', action='store_true', help='print the result as JSON')
+    add('--progress', action='store_true',
+        help='show the optimiser\'s progress on stderr (default: when it is a terminal)')
     parser.set_defaults(func=command, defaults=_defaults(parser))
 
