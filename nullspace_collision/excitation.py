@@ -44,11 +44,11 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
-import pinocchio as pin
 from scipy.optimize import minimize
 
 from .arrays import FloatArray, IntArray
-from .core.compensation import _select_columns
+from .core.identification.dynamic_model import DynamicBasis, friction_regressor
+from .core.identification.dynamic_model import dynamic_regressor as inertial_regressor
 from .core.model import RobotModel
 from .exceptions import ConfigError, DimensionMismatch, InvalidValue
 from .values import check_number
@@ -88,16 +88,6 @@ DEFAULT_SPEED_FACTOR = 0.5
 #: Distance kept from each joint position limit [rad].
 DEFAULT_POSITION_MARGIN = 0.1
 
-#: Random states sampled (with their seed) to find the independent regressor columns.
-BASIS_STATES = 64
-BASIS_SEED = 20260421
-
-#: A regressor column whose residual on the columns already chosen is below this, relative to
-#: its norm, counts as dependent. Looser than the gravity basis's ``BASIS_RTOL`` on purpose:
-#: rounded URDF angles (``rpy="-1.5708"`` for -pi/2 on the xArm 6) leave residuals near 1e-7
-#: that no measurement can resolve (the next smallest are near 1e-3 on the xArm 6 and 7 and
-#: the Panda).
-EXCITATION_RTOL = 1e-5
 
 #: Room the optimiser leaves inside the velocity and acceleration limits [-] and inside the
 #: position limits and the workspace [rad or m] (see ``_Limits.tightened``).
@@ -202,7 +192,7 @@ class _Parametrisation:
 # -- the regressor ---------------------------------------------------------------------------
 def dynamic_regressor(model: RobotModel, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike,
                       friction_alpha: float = DEFAULT_FRICTION_ALPHA) -> FloatArray:
-    r"""Return the joint torque regressor with armature and friction columns, (..., n, 13 n).
+    r"""Return the regressor ``identify --dynamics`` fits, shape (..., n, 13 n).
 
     .. math::
 
@@ -210,9 +200,12 @@ def dynamic_regressor(model: RobotModel, q: ArrayLike, dq: ArrayLike, ddq: Array
                + \mathrm{diag}(\sigma(\alpha\dot q) - \tfrac12)\,f_s
                + \mathrm{diag}(\dot q)\,f_v
 
-    Columns: pinocchio's 10 dynamic parameters per body (``computeJointTorqueRegressor``),
-    then the armature [kg·m²], the sigmoid friction amplitude [N·m] and the viscous friction
-    [N·m·s/rad] of each joint.
+    The identification's own columns, so that the design and the fit see one regressor:
+    :func:`~nullspace_collision.core.identification.dynamic_model.dynamic_regressor`
+    (pinocchio's 10 dynamic parameters per body, then the armature [kg·m²] of each joint)
+    and :func:`~nullspace_collision.core.identification.dynamic_model.friction_regressor`
+    with unit torque constants (the sigmoid amplitude [N·m] and the viscous friction
+    [N·m·s/rad] of each joint).
 
     Args:
         model: the robot model.
@@ -226,41 +219,20 @@ def dynamic_regressor(model: RobotModel, q: ArrayLike, dq: ArrayLike, ddq: Array
         raise DimensionMismatch('q/dq/ddq', f'three arrays (..., {model.n})',
                                 (qs.shape, dqs.shape, ddqs.shape))
     n = model.n
-    flat = [v.reshape(-1, n) for v in (qs, dqs, ddqs)]
-    out = np.zeros((flat[0].shape[0], n, 13 * n))
-    for k in range(out.shape[0]):
-        out[k, :, :10 * n] = pin.computeJointTorqueRegressor(
-            model.model, model.data, flat[0][k], flat[1][k], flat[2][k])
-    joints = np.arange(n)
-    out[:, joints, 10 * n + joints] = flat[2]
-    out[:, joints, 11 * n + joints] = 0.5 * np.tanh(0.5 * friction_alpha * flat[1])
-    out[:, joints, 12 * n + joints] = flat[1]
-    return out.reshape(*qs.shape[:-1], n, 13 * n)
+    friction = friction_regressor(dqs, np.ones(n), np.full(n, float(friction_alpha)))
+    return np.concatenate([inertial_regressor(model, qs, dqs, ddqs), friction], axis=-1)
 
 
-def base_columns(model: RobotModel, friction_alpha: float = DEFAULT_FRICTION_ALPHA,
-                 *, states: int = BASIS_STATES, seed: int = BASIS_SEED) -> IntArray:
+def base_columns(model: RobotModel) -> IntArray:
     """Return the independent columns of :func:`dynamic_regressor` (sorted indices).
 
-    Found as :class:`~nullspace_collision.core.compensation.GravityBasis` finds the gravity
-    base: pivoted Gram-Schmidt over the regressors of ``states`` seeded random states
-    (positions inside the limits, velocities and accelerations in [-1, 1]), first moments,
-    masses and inertias first, then armature, then friction.
+    The base columns of the identification's
+    :class:`~nullspace_collision.core.identification.dynamic_model.DynamicBasis` (so the
+    condition number optimised here is the one of the fit), and every friction column.
     """
     n = model.n
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(np.maximum(model.lower, -np.pi), np.minimum(model.upper, np.pi),
-                    size=(states, n))
-    dq, ddq = rng.uniform(-1.0, 1.0, size=(2, states, n))
-    stack = dynamic_regressor(model, q, dq, ddq, friction_alpha).reshape(-1, 13 * n)
-    groups = [
-        [10 * j + k for j in range(n) for k in (1, 2, 3)],
-        [10 * j for j in range(n)],
-        [10 * j + k for j in range(n) for k in range(4, 10)],
-        list(range(10 * n, 11 * n)),
-        list(range(11 * n, 13 * n)),
-    ]
-    return np.asarray(sorted(_select_columns(stack, groups, EXCITATION_RTOL)), dtype=np.intp)
+    basis = DynamicBasis.from_model(model)
+    return np.sort(np.concatenate([basis.base_columns, np.arange(11 * n, 13 * n)]))
 
 
 def condition_number(stack: FloatArray) -> float:
@@ -675,7 +647,7 @@ def design_excitation(model: RobotModel, settings: ExcitationSettings,
     limits = _Limits.create(model, settings)
     start = _check_start(model, limits, settings)
     grid = _samples(settings.period * settings.slow_down, rate_hz) / settings.slow_down
-    columns = base_columns(model, settings.friction_alpha)
+    columns = base_columns(model)
     problem = _Problem(model, settings, limits.tightened(model, start), start, columns)
     rng = np.random.default_rng(int(settings.seed))
     # The search sees only its own grid, so it does not depend on the rate or the slow-down;
