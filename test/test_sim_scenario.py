@@ -97,8 +97,8 @@ def test_unknown_scenario_lists_the_valid_names():
      'list of 3 numbers'),
     (lambda d: d['motion'].update(q_seed=[0.0, 0.0, 0.0]), 'motion.q_seed', 'list of 6'),
     (lambda d: d['motion'].update(speed=10), 'motion.speed', 'm/s'),
-    (lambda d: d['motion']['waypoints'].update({6: [0.0, 0.9, 0.25]}), 'motion.waypoints.6',
-     '[-0.8, 0.8]'),
+    (lambda d: d['motion']['waypoints'].update({6: [0.0, 424.2, 250.0]}), 'motion.waypoints.6',
+     '[-1.2, 1.2]'),  # millimetres for metres: beyond the chain's length
     (lambda d: d['motion']['waypoints'].update({6: [0.0, 0.78, 0.25]}), 'motion.waypoints.6',
      'singularities'),
     (lambda d: d['motion']['waypoints'].update({2: [0.0, 0.7, 0.7]}), 'motion.waypoints.2',

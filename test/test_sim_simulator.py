@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import copy
 from functools import cache
 from itertools import islice
 
@@ -18,6 +19,7 @@ from nullspace_collision.sim import (
     Simulator,
     load_nominal,
     load_scenario,
+    parse_scenario,
     scenario_names,
     step_collision,
 )
@@ -27,9 +29,18 @@ V_Y = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]]).T
 
 
 @cache
-def exact(name: str) -> tuple[Simulator, SimRun]:
-    """Return a noise-free simulator of ``name`` and its default run (cached per module)."""
-    sim = Simulator(name, noise=False)
+def exact(name: str, delay: float | None = None) -> tuple[Simulator, SimRun]:
+    """Return a noise-free simulator of ``name`` and its default run (cached per module).
+
+    ``delay`` replaces the truth's ``current_delay`` (0: the current reports the torque of
+    the same instant, so torque balances hold sample by sample).
+    """
+    scenario = load_scenario(name)
+    if delay is not None:
+        data = copy.deepcopy(dict(scenario.data))
+        data['truth'] = {**(data.get('truth') or {}), 'current_delay': delay}
+        scenario = parse_scenario(data, source=scenario.source, name=scenario.name)
+    sim = Simulator(scenario, noise=False)
     return sim, sim.run()
 
 
@@ -59,7 +70,7 @@ def null_space_norm(sim: Simulator, run: SimRun, tau: np.ndarray) -> np.ndarray:
 
 def test_manipulation_only_has_zero_null_space_torque_with_true_parameters():
     """With the true parameters and no noise, a TCP force along v leaves tau_n = 0 (1e-9)."""
-    sim, run = exact('manipulation_only')
+    sim, run = exact('manipulation_only', delay=0.0)
     assert run.manipulation.any() and not run.collision.any()
     norm = null_space_norm(sim, run, true_external_torque(sim, run))
     assert norm.max() < 1e-9
@@ -67,7 +78,7 @@ def test_manipulation_only_has_zero_null_space_torque_with_true_parameters():
 
 def test_collision_run_has_null_space_torque_only_while_touching():
     """A link6 collision gives ||tau_n|| of newtons-metres; the rest of the run stays 0."""
-    sim, run = exact('collision_only')
+    sim, run = exact('collision_only', delay=0.0)
     norm = null_space_norm(sim, run, true_external_torque(sim, run))
     assert run.collision.any()
     assert norm[run.collision].max() > 5.0
@@ -76,7 +87,7 @@ def test_collision_run_has_null_space_torque_only_while_touching():
 
 def test_external_torque_is_exactly_the_contact_wrenches():
     """tau_ext = J_tcp^T W_manip + J_c^T W_coll, from the run's own wrenches and points."""
-    sim, run = exact('paper_u_cycle')
+    sim, run = exact('paper_u_cycle', delay=0.0)
     model = sim.truth.model
     tau_ext = true_external_torque(sim, run)
     expected = np.einsum('kij,ki->kj', model.jacobian(run.q_true), run.manipulation_wrench)
@@ -242,10 +253,26 @@ def test_noise_levels_and_quantisation_are_as_documented():
 
 
 def test_noise_off_reports_the_exact_signals():
-    """noise=False reports q_true, dq_true and tau / K_tau,true exactly."""
-    sim, run = exact('paper_u_cycle')
+    """noise=False and no delay: the driver reports q_true, dq_true and tau / K_tau,true."""
+    sim, run = exact('paper_u_cycle', delay=0.0)
     assert np.array_equal(run.q, run.q_true) and np.array_equal(run.dq, run.dq_true)
     np.testing.assert_array_equal(run.effort, run.tau / sim.truth.torque_constants)
+
+
+@pytest.mark.parametrize('name', ['paper_u_cycle_fast250', 'ident_friction'])
+def test_the_current_lags_the_torque_by_the_delay(name):
+    """At 500 Hz the default 2 ms delay is one sample: current[k] = tau[k - 1] / K_tau.
+
+    Sample 0 reports the end of the closed cycle (the cycle repeats).
+    """
+    sim = Simulator(name, noise=False, rate_hz=500.0)
+    assert sim.truth.current_delay == pytest.approx(0.002)
+    run = sim.run()
+    size = sim.cycle_samples
+    current, tau = run.effort[:size], run.tau[:size]
+    np.testing.assert_allclose(current * sim.truth.torque_constants,
+                               np.roll(tau, 1, axis=0), rtol=0, atol=1e-9)
+    assert np.abs(np.diff(tau, axis=0)).max() > 0.01  # the lag is visible
 
 
 def test_samples_carry_the_run_fields():
@@ -302,7 +329,7 @@ def test_payload_changes_the_currents_by_its_gravity_torque():
                           & np.all(run.dq_true == 0.0, axis=1))
     jac = model.point_jacobian(run.q_true[one], 'link_eef', run.payload_com[one])
     load = jac[:3].T @ np.array([0.0, 0.0, 9.80665])
-    np.testing.assert_allclose(run.effort[one] - run.effort[rest[0]],
+    np.testing.assert_allclose(run.effort[one] - run.effort[rest[len(rest) // 2]],
                                load / sim.truth.torque_constants, atol=1e-9)
 
 

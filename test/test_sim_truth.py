@@ -93,6 +93,14 @@ def test_truth_arrays_are_read_only(truth):
     ({'link_mass_scale': {'link9': 1.1}}, InvalidValue, 'link9'),
     ({'link_mass_scale': {'link2': 3.0}}, InvalidValue, 'link_mass_scale.link2'),
     ({'tool_colour': 'red'}, InvalidValue, 'tool_colour'),
+    ({'armature': [0.1] * 5}, DimensionMismatch, 'armature'),
+    ({'armature': [0.1, 0.1, 0.1, 0.1, 0.1, -0.01]}, InvalidValue, 'armature'),
+    ({'armature': [0.1, 0.1, np.inf, 0.1, 0.1, 0.1]}, InvalidValue, 'armature'),
+    ({'link_inertia_scale': {'link4': 0.1}}, InvalidValue, 'link_inertia_scale.link4'),
+    ({'link_inertia_scale': {'link9': 1.1}}, InvalidValue, 'link9'),
+    ({'current_delay': -0.001}, InvalidValue, 'current_delay'),
+    ({'current_delay': 0.5}, InvalidValue, 'current_delay'),
+    ({'current_delay': float('nan')}, InvalidValue, 'current_delay'),
 ])
 def test_make_truth_rejects_bad_values_naming_them(values, error, field):
     """Bad overrides raise the package's errors, naming the field."""
@@ -114,3 +122,42 @@ def test_defaults_name_every_override():
     """DEFAULT_TRUTH_VALUES has exactly the names make_truth accepts."""
     truth = make_truth(**DEFAULT_TRUTH_VALUES)
     assert truth.tool_mass == DEFAULT_TRUTH_VALUES['tool_mass']
+
+
+def test_armature_adds_to_the_mass_matrix_diagonal_only(truth):
+    """M_true(q) - M_without_armature(q) = diag(armature), and RNEA includes it (1e-12)."""
+    bare = make_truth(armature=[0.0] * 6)
+    np.testing.assert_allclose(truth.armature, (0.3, 0.3, 0.15, 0.04, 0.04, 0.02))
+    for q in POSTURES[:5]:
+        np.testing.assert_allclose(truth.model.mass_matrix(q) - bare.model.mass_matrix(q),
+                                   np.diag(truth.armature), atol=1e-12)
+    ddq = np.linspace(-2.0, 2.0, 6)
+    zero = np.zeros(6)
+    np.testing.assert_allclose(truth.model.inverse_dynamics(POSTURES[0], zero, ddq)
+                               - bare.model.inverse_dynamics(POSTURES[0], zero, ddq),
+                               truth.armature * ddq, atol=1e-12)
+    np.testing.assert_allclose(truth.model.gravity(POSTURES), bare.model.gravity(POSTURES),
+                               atol=1e-12)
+
+
+def test_link_errors_reach_every_link(truth):
+    """Masses of links 1-6 and the rotational inertias of all six differ from the URDF's."""
+    urdf = RobotModel.from_urdf(config_path('xarm6.urdf'))
+    plain = make_truth(tool_mass=0.0)
+    for j, link in enumerate(('link1', 'link2', 'link3', 'link4', 'link5', 'link6'), start=1):
+        true, nominal = plain.model.model.inertias[j], urdf.model.inertias[j]
+        mass_ratio = true.mass / nominal.mass
+        assert mass_ratio == pytest.approx(truth.link_mass_scale[link], rel=1e-12)
+        assert 0.85 <= mass_ratio <= 1.15
+        rotational = np.trace(true.inertia) / np.trace(nominal.inertia) / mass_ratio
+        assert rotational == pytest.approx(truth.link_inertia_scale[link], rel=1e-12)
+        assert 0.8 <= rotational <= 1.2 and rotational != 1.0
+
+
+def test_inertia_scale_changes_the_dynamics_not_the_gravity(truth):
+    """link_inertia_scale moves M(q) by tenths of kg·m² at most and leaves g(q) unchanged."""
+    unit = make_truth(link_inertia_scale={})
+    np.testing.assert_allclose(truth.model.gravity(POSTURES), unit.model.gravity(POSTURES),
+                               atol=1e-12)
+    diff = np.abs(truth.model.mass_matrix(POSTURES) - unit.model.mass_matrix(POSTURES))
+    assert 1e-4 < diff.max() < 0.2

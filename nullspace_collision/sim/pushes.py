@@ -42,6 +42,7 @@ import numpy as np
 
 from ..arrays import FloatArray
 from ..core.model import RobotModel
+from .arm import moving_links
 from .contact import Contact, Pulse, pulse_window
 from .fields import Fields
 from .motion import Segment, program_duration, sample_program
@@ -106,8 +107,7 @@ def _range(f: Fields, name: str, default: Sequence[float] | None, low: float, hi
 
 def _capsules(f: Fields, model: RobotModel) -> list[Capsule]:
     raw = f.raw('links')
-    moving = [name for name in model.frame_names
-              if name not in ('universe', 'link_base') and not name.startswith('joint')]
+    moving = moving_links(model)
     if not isinstance(raw, dict) or not raw:
         f.fail('links', raw, 'a mapping from link name to its capsule (from, to, radius)')
     out = []
@@ -151,7 +151,7 @@ def _slots(f: Fields, cycle: float, count: int, longest: float) -> FloatArray:
     if slot < longest + 2.0 * GAP:
         f.fail('count', count, f'at most {int(cycle // (longest + 2.0 * GAP))} events in the '
                f'{cycle:.1f} s cycle (each needs its duration plus {GAP:g} s on both sides)')
-    return np.arange(count) * slot
+    return np.arange(count, dtype=float) * slot
 
 
 def _start(rng: np.random.Generator, slot_start: float, slot: float, duration: float) -> float:

@@ -53,6 +53,7 @@ from ..arrays import FloatArray
 from ..core.model import RobotModel
 from ..exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
 from ..values import is_number
+from .arm import moving_links, reach, wrist_frame
 from .contact import Contact, ContactKind, Gauge
 from .fields import Fields, read_yaml
 from .motion import (
@@ -67,7 +68,16 @@ from .motion import (
 )
 from .pushes import PUSH_KEYS, parse_pushes
 from .share import config_path
-from .truth import DEFAULT_TRUTH_VALUES, NoiseLevels, Truth, make_truth, noise_levels
+from .truth import (
+    DEFAULT_TRUTH_VALUES,
+    JOINT_VECTORS,
+    MAX_DELAY,
+    NoiseLevels,
+    Truth,
+    arm_joints,
+    make_truth,
+    noise_levels,
+)
 
 __all__ = [
     'Scenario',
@@ -95,8 +105,6 @@ PATH_CHECK_STEP = 0.002
 SINGULARITY_MARGIN = 0.02
 #: Lowest height of the wrist and the TCP above the base plane [m] for joint-space motions.
 MIN_HEIGHT = 0.05
-#: Largest xArm 6 reach from the base [m] (catches millimetres written for metres).
-REACH = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,14 +260,17 @@ def _joint_vector(f: Fields, name: str, value: Any, model: RobotModel) -> FloatA
 
 
 def _lowest(model: RobotModel, postures: FloatArray) -> tuple[str, float]:
-    """Return the lowest of the wrist (``link5``) and the TCP over ``postures`` (frame, z [m])."""
+    """Return the lowest of the wrist and the TCP over ``postures`` (frame, z [m]).
+
+    The wrist is :func:`~.arm.wrist_frame` (``link5`` on the xArm 6).
+    """
     lowest = ('', np.inf)
-    for q in postures:
-        for frame, offset in (('link5', (0.0, 0.0, 0.0)),
-                              (model.tip_frame, model.tcp_offset)):
-            z = float(model.frame_pose(q, frame, offset)[2, 3])
-            if z < lowest[1]:
-                lowest = (frame, z)
+    for frame, offset in ((wrist_frame(model), (0.0, 0.0, 0.0)),
+                          (model.tip_frame, model.tcp_offset)):
+        z = np.asarray(model.frame_pose(postures, frame, offset))[..., 2, 3].reshape(-1)
+        k = int(np.argmin(z))
+        if z[k] < lowest[1]:
+            lowest = (frame, float(z[k]))
     return lowest
 
 
@@ -299,10 +310,12 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
     if not isinstance(raw, Mapping) or not raw:
         f.fail('waypoints', raw, 'a mapping from command number to [x, y, z] [m]')
     waypoints: dict[int, FloatArray] = {}
+    bound = reach(model)
     for key, value in raw.items():
         if not is_number(key, integer=True) or key < 1:
             f.fail(f'waypoints.{key}', key, 'a command number (integer >= 1) as the key')
-        point = f.check_vector(f'waypoints.{key}', value, 3, low=-REACH, high=REACH, unit='m')
+        point = f.check_vector(f'waypoints.{key}', value, 3, low=-bound, high=bound,
+                                unit='m')
         waypoints[key] = point
     sequence = f.items('sequence')
     if len(sequence) < 2:
@@ -483,7 +496,7 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     return tuple(program)
 
 
-def _parse_gauges(f: Fields) -> dict[str, Gauge]:
+def _parse_gauges(f: Fields, model: RobotModel) -> dict[str, Gauge]:
     raw = f.raw('gauges', {})
     if raw is None:
         return {}
@@ -491,9 +504,10 @@ def _parse_gauges(f: Fields) -> dict[str, Gauge]:
         f.fail('gauges', raw, 'a mapping from gauge name to its position, axis, stiffness '
                'and radius')
     gauges: dict[str, Gauge] = {}
+    bound = reach(model)
     for name, entry in raw.items():
         g = Fields(entry, f.source, f'gauges.{name}', _GAUGE)
-        position = g.vector('position', 3, low=-REACH, high=REACH, unit='m')
+        position = g.vector('position', 3, low=-bound, high=bound, unit='m')
         axis = g.vector('axis', 3, low=-1.0, high=1.0)
         norm = float(np.linalg.norm(axis))
         if abs(norm - 1.0) > 1e-6:
@@ -512,8 +526,7 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
                     cycle: float) -> tuple[Contact, ...]:
     contacts: list[Contact] = []
     names: set[str] = set()
-    moving = [name for name in model.frame_names
-              if name not in ('universe', 'link_base') and not name.startswith('joint')]
+    moving = moving_links(model)
     for i, entry in enumerate(f.items('contacts', [])):
         g = Fields(entry, f.source, f'contacts[{i}]', _CONTACT)
         name = g.string('name')
@@ -556,33 +569,47 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
 
 
 def _parse_truth(f: Fields) -> Truth:
-    t = f.sub('truth', tuple(DEFAULT_TRUTH_VALUES), {})
+    t = f.sub('truth', (*DEFAULT_TRUTH_VALUES, 'urdf', 'tip_frame'), {})
+    arm: dict[str, Any] = {}
+    if t.has('urdf'):
+        arm['urdf'] = Path(t.string('urdf'))
+        if not arm['urdf'].is_file():
+            t.fail('urdf', str(arm['urdf']), 'an existing URDF file (relative to the scenario '
+                   'file that names it)')
+    if t.has('tip_frame'):
+        arm['tip_frame'] = t.string('tip_frame')
+    try:
+        n = len(arm_joints(**arm))
+    except NullspaceCollisionError as err:
+        raise ConfigError(f'{f.source}: truth: {err}') from err
     values: dict[str, Any] = {}
-    for key in ('torque_constants', 'friction_s', 'friction_alpha', 'friction_viscous'):
+    for key in JOINT_VECTORS:
         if t.has(key):
-            values[key] = t.vector(key, 6, low=0.0, high=1e4)
+            values[key] = t.vector(key, n, low=0.0, high=1e4)
     for key in ('tool_com', 'tcp_offset', 'tool_inertia'):
         if t.has(key):
             values[key] = t.vector(key, 3, low=-0.5, high=0.5)
     if t.has('tool_mass'):
         values['tool_mass'] = t.number('tool_mass', low=0.0, high=5.0, unit='kg')
-    for key in ('link_mass_scale', 'link_com_shift'):
+    if t.has('current_delay'):
+        values['current_delay'] = t.number('current_delay', low=0.0, high=MAX_DELAY, unit='s')
+    for key in ('link_mass_scale', 'link_inertia_scale', 'link_com_shift'):
         if t.has(key):
             mapping = t.raw(key)
             if not isinstance(mapping, Mapping):
                 t.fail(key, mapping, 'a mapping from link name to its value')
-            values[key] = {str(k): (t.check_number(f'{key}.{k}', v, low=0.5, high=2.0)
-                                    if key == 'link_mass_scale' else
-                                    t.check_vector(f'{key}.{k}', v, 3, low=-0.1, high=0.1,
-                                                   unit='m'))
+            values[key] = {str(k): (t.check_vector(f'{key}.{k}', v, 3, low=-0.1, high=0.1,
+                                                   unit='m')
+                                    if key == 'link_com_shift' else
+                                    t.check_number(f'{key}.{k}', v, low=0.5, high=2.0))
                            for k, v in mapping.items()}
-    n = f.sub('noise', ('position_std', 'velocity_std', 'current_std', 'current_quantum',
+    g = f.sub('noise', ('position_std', 'velocity_std', 'current_std', 'current_quantum',
                         'float32'), {})
     levels: dict[str, float | bool] = {}
-    for key in n.data:
-        levels[key] = n.boolean(key) if key == 'float32' else n.number(key, low=0.0)
+    for key in g.data:
+        levels[key] = g.boolean(key) if key == 'float32' else g.number(key, low=0.0)
     try:
-        return make_truth(noise=noise_levels(**levels), **values)
+        return make_truth(noise=noise_levels(**levels), **arm, **values)
     except NullspaceCollisionError as err:
         raise ConfigError(f'{f.source}: truth/noise: {err}') from err
 
@@ -625,7 +652,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
         program = _plan_postures(m, model)
     if program_duration(program) <= 0.0:
         m.fail(None, dict(m.data), 'a motion that takes some time (all its segments are empty)')
-    gauges = _parse_gauges(f)
+    gauges = _parse_gauges(f, model)
     contacts = _parse_contacts(f, model, gauges, program_duration(program))
     if f.raw('pushes', None) is not None:  # null: none (a variant may drop its base's)
         pushed = parse_pushes(f.sub('pushes', PUSH_KEYS), truth, program)

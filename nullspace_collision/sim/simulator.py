@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-r"""The simulated xArm 6: a scenario played on the true hardware, reported like the driver.
+r"""The simulated arm: a scenario played on the true hardware, reported like the driver.
 
 Per sample, with the arm under ideal joint position control (it follows the program and
 does not yield to contact forces):
@@ -8,8 +8,10 @@ does not yield to contact forces):
 
     \tau = \mathrm{RNEA}_{true}(q, \dot q, \ddot q) + \tau_{f,true}(\dot q)
            + J_{tcp}^T f_{manip} + \textstyle\sum_c J_c^T f_c, \qquad
-    i = \tau / K_{\tau,true}
+    i(t) = \tau(t - d) / K_{\tau,true}
 
+with :math:`d` the truth's ``current_delay`` (the drive's current filter, modelled as a pure
+delay: the torque is evaluated at ``t - d`` on the closed cycle, wrapping round to its end),
 and the driver reports ``q + n_q``, ``dq + n_dq`` and ``i + n_i`` rounded to whole mA and
 to float32 (:class:`~nullspace_collision.sim.truth.NoiseLevels`). Time stamps start at
 :data:`EPOCH_NS`; sample ``k`` is at ``t = k / rate_hz``.
@@ -35,8 +37,8 @@ from numpy.typing import NDArray
 
 from ..arrays import FloatArray
 from ..exceptions import ConfigError, InvalidValue
-from .contact import evaluate_contacts
-from .motion import sample_program
+from .contact import ContactForces, evaluate_contacts
+from .motion import Trajectory, sample_program
 from .scenario import Scenario, check_rate, load_scenario
 from .truth import Truth
 
@@ -104,7 +106,8 @@ class SimRun:
         q: reported joint positions [rad] (noisy), (N, n).
         dq: reported joint velocities [rad/s] (noisy), (N, n).
         effort: reported motor currents [A] (noisy, quantised), (N, n).
-        tau: true motor torque ``K_tau,true i`` [N·m] (noise-free), (N, n).
+        tau: true joint torque at ``t`` [N·m] (noise-free), (N, n); the reported current is
+            ``tau(t - current_delay) / K_tau,true`` plus noise (:mod:`.truth`).
         command: command number, (N,).
         manipulation_wrench: ``[fx fy fz mx my mz]`` the tool exerts at the TCP, base frame
             [N, N·m], (N, 6).
@@ -190,16 +193,19 @@ class _Cycle:
             name: the same in every cycle.
         friction: the friction part of ``truth['tau']`` [N·m], (N_c, n).
         contact_torque: the contacts' part of it, ``sum J^T f`` [N·m], (N_c, n).
+        current: the noise-free current the driver reports, ``tau(t - delay) / K_tau``
+            [A], (N_c, n).
     """
 
     t: FloatArray
     truth: dict[str, NDArray[Any]]
     friction: FloatArray
     contact_torque: FloatArray
+    current: FloatArray
 
 
 class Simulator:
-    """Plays a scenario on the simulated xArm 6.
+    """Plays a scenario on the simulated arm (the xArm 6 unless its truth names a URDF).
 
     Args:
         scenario: a :class:`Scenario`, or a name or path for :func:`load_scenario`.
@@ -241,10 +247,10 @@ class Simulator:
         coms = np.array([s.payload.com for s in self.scenario.program], dtype=float)
         return masses[segment], coms[segment].reshape(-1, 3)
 
-    def _true_cycle(self) -> _Cycle:
-        """Return the noise-free truth of one cycle (computed once, in the constructor)."""
+    def _torque(self, t: FloatArray) -> tuple[Trajectory, ContactForces, FloatArray,
+                                             FloatArray, FloatArray, FloatArray]:
+        """Return the motion, contacts, payload, friction and joint torque at cycle times ``t``."""
         sc, truth = self.scenario, self.truth
-        t = np.arange(self.cycle_samples) / self.rate_hz
         traj = sample_program(sc.program, t, truth.model)
         contacts = evaluate_contacts(sc.contacts, truth.model, traj)
         mass, com = self._payloads(traj.segment)
@@ -255,14 +261,33 @@ class Simulator:
             rows = np.all(keys == key, axis=1)
             model = truth.with_payload(float(key[0]), tuple(key[1:]))
             tau[rows] += model.inverse_dynamics(traj.q[rows], traj.dq[rows], traj.ddq[rows])
+        return traj, contacts, mass, com, friction, tau
+
+    def _true_cycle(self) -> _Cycle:
+        """Return the noise-free truth of one cycle (computed once, in the constructor).
+
+        The current the driver reports at ``t`` is the torque at ``t - current_delay``,
+        taken from the closed cycle (which repeats every ``cycle_samples / rate_hz``).
+        """
+        t = np.arange(self.cycle_samples) / self.rate_hz
+        traj, contacts, mass, com, friction, tau = self._torque(t)
         self._check_limits(traj.dq, tau, t)
+        delay = self.truth.current_delay
+        if delay > 0.0:
+            lagged = np.mod(t - delay, self.cycle_samples / self.rate_hz)
+            order = np.argsort(lagged, kind='stable')  # ascending, as the IK path needs
+            reported = np.empty_like(tau)
+            reported[order] = self._torque(lagged[order])[-1]
+        else:
+            reported = tau
         run_fields = set(SimRun.array_fields())
         arrays = {'q_true': traj.q, 'dq_true': traj.dq, 'ddq_true': traj.ddq, 'tau': tau,
                   'command': traj.command, 'payload_mass': mass, 'payload_com': com,
                   'contact_forces': contacts.forces}
         arrays.update({f.name: getattr(contacts, f.name) for f in fields(contacts)
                        if f.name in run_fields})
-        return _Cycle(t=t, truth=arrays, friction=friction, contact_torque=contacts.torque)
+        return _Cycle(t=t, truth=arrays, friction=friction, contact_torque=contacts.torque,
+                      current=reported / self.truth.torque_constants)
 
     def _check_limits(self, dq: FloatArray, tau: FloatArray, t: FloatArray) -> None:
         model = self.truth.model
@@ -282,7 +307,7 @@ class Simulator:
         arrays = self._cycle.truth
         size = self.cycle_samples
         n = len(self.joint_names)
-        current = arrays['tau'] / self.truth.torque_constants
+        current = self._cycle.current.copy()
         q, dq = arrays['q_true'].copy(), arrays['dq_true'].copy()
         if self.noise:
             levels = self.truth.noise
