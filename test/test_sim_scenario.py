@@ -26,7 +26,8 @@ from nullspace_collision.sim.scenario import _resolve, scenario_dir
 EXPECTED = {
     'collision_only', 'free_motion', 'ident_friction', 'ident_gravity', 'ident_torque_constants',
     'manipulation_only', 'paper_u_cycle', 'paper_u_cycle_fast100', 'paper_u_cycle_fast250',
-    'random_workspace', 'random_workspace_free', 'step_collision',
+    'paper_u_cycle_fast500', 'pick_and_place', 'random_workspace', 'random_workspace_free',
+    'step_collision',
 }
 
 
@@ -174,6 +175,61 @@ def test_step_collision_builds_a_checked_variant():
         step_collision('link9', [0.0, 0.0, 0.0], [0.0, 0.0, 20.0], 2.0)
     with pytest.raises(ConfigError, match='start'):
         step_collision('link4', [0.0, 0.0, 0.0], [0.0, 0.0, 20.0], 1e4)
+
+
+@pytest.mark.parametrize('time', [0.7, 3.4, 8.3, 11.5])
+def test_step_collision_hits_link6_during_a_fast_pick_and_place_move(time):
+    """A 20 N step on link6 while the arm moves at over 1 rad/s, flagged exactly in its window.
+
+    Its torque is J^T f on top of the motion's, within the effort limits (the simulator
+    checks them).
+    """
+    force = np.array([0.0, 0.0, -20.0])
+    sc = step_collision('link6', [0.0, 0.0, 0.02], force, time, 0.3, scenario='pick_and_place')
+    assert [c.name for c in sc.contacts] == ['step_link6']
+    sim = Simulator(sc, noise=False)
+    run = sim.run(sc.cycle_duration)
+    window = (run.t >= time) & (run.t < time + 0.3)
+    assert np.array_equal(run.collision, window) and not run.manipulation.any()
+    assert np.abs(run.dq_true[window]).max() > 1.0
+    parts = sim.true_torque_parts()
+    jac = sim.truth.model.point_jacobian(run.q_true[window], 'link6', [0.0, 0.0, 0.02])
+    np.testing.assert_allclose(parts['contacts'][window], jac[:, :3].transpose(0, 2, 1) @ force,
+                               atol=1e-9)
+    assert np.all(parts['contacts'][~window] == 0.0)
+
+
+def test_a_ramped_contact_is_one_raised_cosine_pulse():
+    """Ramp turns a prescribed force into one pulse; it needs a duration it fits in twice."""
+    sc = load_scenario('pick_and_place')
+    (press,) = sc.contacts
+    assert press.kind == 'manipulation' and press.frame == 'link_eef'
+    (pulse,) = press.pulses
+    assert (pulse.start, pulse.duration, pulse.ramp) == (4.25, 3.0, 0.75)
+    np.testing.assert_array_equal(pulse.force, [0.0, 40.0, 0.0])
+    data = copy.deepcopy(dict(sc.data))
+    data['contacts'][0].pop('duration')
+    with pytest.raises(ConfigError, match='contacts.0..ramp.*only with a duration'):
+        parse_scenario(data)
+    data['contacts'][0].update(duration=1.0, ramp=0.6)
+    with pytest.raises(ConfigError, match=r'contacts\[0\]\.ramp.*half the duration'):
+        parse_scenario(data)
+
+
+def test_pick_and_place_moves_fast_and_presses_along_y_at_rest():
+    """Joint moves at 1.5-2 rad/s and 5-10 rad/s^2; the 40 N press acts while the arm rests."""
+    sim = Simulator('pick_and_place', noise=False)
+    run = sim.run(sim.scenario.cycle_duration)
+    speed, accel = np.abs(run.dq_true).max(), np.abs(run.ddq_true).max()
+    assert 1.5 <= speed <= 2.0 and 5.0 <= accel <= 10.0
+    press = run.manipulation
+    assert np.all(run.dq_true[press] == 0.0)
+    force = run.manipulation_wrench[press]
+    assert np.abs(force[:, [0, 2, 3, 4, 5]]).max() == 0.0
+    assert force[:, 1].max() == pytest.approx(40.0, abs=1e-9)
+    rising = np.diff(force[:, 1])[: int(0.75 * sim.rate_hz) - 1]
+    assert np.all(rising > 0.0)  # ramped, not a step
+    assert np.all(np.abs(run.tau) <= sim.truth.model.effort_limit)
 
 
 LEAVES = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),

@@ -54,7 +54,7 @@ from ..core.model import RobotModel
 from ..exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
 from ..values import is_number
 from .arm import moving_links, reach, wrist_frame
-from .contact import Contact, ContactKind, Gauge
+from .contact import Contact, ContactKind, Gauge, Pulse
 from .fields import Fields, read_yaml
 from .motion import (
     CartesianLine,
@@ -97,7 +97,7 @@ _MOTION = {
     'postures': ('type', 'joint_speed', 'joint_acceleration', 'dwell', 'postures', 'random'),
 }
 _GAUGE = ('position', 'axis', 'stiffness', 'radius')
-_CONTACT = ('name', 'kind', 'link', 'point', 'gauge', 'force', 'start', 'duration')
+_CONTACT = ('name', 'kind', 'link', 'point', 'gauge', 'force', 'start', 'duration', 'ramp')
 
 #: Cartesian paths are checked every this many metres.
 PATH_CHECK_STEP = 0.002
@@ -550,10 +550,10 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
             g.fail(None, dict(entry), 'exactly one of gauge (a gauge name) or force [N]')
         if has_gauge:
             gauge_name = g.string('gauge', choices=tuple(gauges))
-            for key in ('start', 'duration'):
+            for key in ('start', 'duration', 'ramp'):
                 if g.has(key):
-                    g.fail(key, g.raw(key), 'no start or duration: a gauge presses whenever '
-                           'the point touches it')
+                    g.fail(key, g.raw(key), 'no start, duration or ramp: a gauge presses '
+                           'whenever the point touches it')
             contacts.append(Contact(name, kind, frame, offset, gauge=gauges[gauge_name]))
             continue
         force = g.vector('force', 3, low=-500.0, high=500.0, unit='N')
@@ -563,6 +563,14 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
         duration = g.raw('duration', None)
         if duration is not None:
             duration = g.number('duration', low=0.0, high=cycle, unit='s', low_open=True)
+        if g.has('ramp'):  # a raised-cosine rise and fall: one pulse
+            if duration is None:
+                g.fail('ramp', g.raw('ramp'), 'a ramp only with a duration [s]')
+            ramp = g.number('ramp', low=0.0, high=0.5 * duration, unit='s, at most half '
+                            'the duration')
+            pulse = Pulse(start=start, duration=duration, ramp=ramp, offset=offset, force=force)
+            contacts.append(Contact(name, kind, frame, offset, pulses=(pulse,)))
+            continue
         contacts.append(Contact(name, kind, frame, offset, force=force,
                                 start=start, duration=duration))
     return tuple(contacts)
