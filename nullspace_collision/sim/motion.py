@@ -11,7 +11,11 @@ the end effector reached the target pose"). Segment kinds:
   (``set_servo_angle``);
 - :class:`JointSine`: one joint oscillating, :math:`q_i = c_i - A \cos(2\pi t / T)`, starting
   and ending at rest (friction identification);
-- :class:`Dwell`: standing still (static postures, payload changes).
+- :class:`Dwell`: standing still (static postures, payload changes);
+- :class:`TimedTrajectory`: a periodic joint trajectory sampled at a fixed rate (an
+  excitation file, :mod:`.trajectory_file`), played as it is on its own time grid and
+  between its samples by quintic Hermite interpolation of ``q`` from ``q, dq, ddq`` at both
+  ends (so ``dq`` and ``ddq`` are the interpolant's derivatives, consistent with ``q``).
 
 :func:`sample_program` turns a program into joint positions, velocities and accelerations on
 a time grid. Cartesian lines are solved by inverse kinematics per sample, and the joint
@@ -41,6 +45,7 @@ __all__ = [
     'Payload',
     'Segment',
     'Trajectory',
+    'TimedTrajectory',
     'TrapezoidProfile',
     'program_duration',
     'sample_program',
@@ -227,7 +232,71 @@ class Dwell:
     payload: Payload = Payload()
 
 
-Segment = CartesianLine | JointMove | JointSine | Dwell
+@dataclass(frozen=True, eq=False)
+class TimedTrajectory:
+    """A periodic joint trajectory given by samples ``k / rate_hz``, k = 0 .. N-1.
+
+    Sample N would be sample 0 (one period, closed). At a sample time the sample is used as
+    it is; between samples ``q`` is the quintic Hermite interpolant of ``q, dq, ddq`` at the
+    two neighbouring samples and ``dq``, ``ddq`` are its first and second derivatives
+    (error O(h^6), O(h^5), O(h^4) for a smooth trajectory sampled every ``h`` seconds).
+
+    Attributes:
+        command: the command number.
+        rate_hz: the sample rate [Hz].
+        q, dq, ddq: the samples [rad, rad/s, rad/s²], (N, n), read-only.
+        source: the file it came from.
+        payload: the load on the flange during the segment.
+    """
+
+    command: int
+    rate_hz: float
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+    source: str = '<samples>'
+    payload: Payload = Payload()
+
+    @property
+    def duration(self) -> float:
+        """Return the period [s]."""
+        return self.q.shape[0] / self.rate_hz
+
+    @property
+    def q_start(self) -> FloatArray:
+        """Return the posture at the start (and the end) [rad]."""
+        return self.q[0]
+
+    def evaluate(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Return ``q, dq, ddq`` at times ``t`` [s] in ``[0, duration]`` (clipped), (N_t, n)."""
+        size = self.q.shape[0]
+        u = np.clip(np.asarray(t, dtype=float), 0.0, self.duration) * self.rate_hz
+        k = np.floor(u)
+        s = u - k
+        on_grid = (s < 1e-9) | (s > 1.0 - 1e-9)  # a sample time: the sample as it is
+        k = np.where(s > 1.0 - 1e-9, k + 1.0, k).astype(np.int64)
+        s = np.where(on_grid, 0.0, s)[:, None]
+        a, b = k % size, (k + 1) % size
+        h = 1.0 / self.rate_hz
+        s2, s3, s4, s5 = s**2, s**3, s**4, s**5
+        p0, v0, a0 = self.q[a], h * self.dq[a], h * h * self.ddq[a]
+        p1, v1, a1 = self.q[b], h * self.dq[b], h * h * self.ddq[b]
+        q = (p0 * (1 - 10 * s3 + 15 * s4 - 6 * s5) + v0 * (s - 6 * s3 + 8 * s4 - 3 * s5)
+             + a0 * (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5)
+             + p1 * (10 * s3 - 15 * s4 + 6 * s5) + v1 * (-4 * s3 + 7 * s4 - 3 * s5)
+             + a1 * (0.5 * s3 - s4 + 0.5 * s5))
+        dq = ((p1 - p0) * (30 * s2 - 60 * s3 + 30 * s4) + v0 * (1 - 18 * s2 + 32 * s3 - 15 * s4)
+              + a0 * (s - 4.5 * s2 + 6 * s3 - 2.5 * s4) + v1 * (-12 * s2 + 28 * s3 - 15 * s4)
+              + a1 * (1.5 * s2 - 4 * s3 + 2.5 * s4)) / h
+        ddq = ((p1 - p0) * (60 * s - 180 * s2 + 120 * s3) + v0 * (-36 * s + 96 * s2 - 60 * s3)
+               + a0 * (1 - 9 * s + 18 * s2 - 10 * s3) + v1 * (-24 * s + 84 * s2 - 60 * s3)
+               + a1 * (3 * s - 12 * s2 + 10 * s3)) / (h * h)
+        grid = on_grid
+        q[grid], dq[grid], ddq[grid] = self.q[a[grid]], self.dq[a[grid]], self.ddq[a[grid]]
+        return q, dq, ddq
+
+
+Segment = CartesianLine | JointMove | JointSine | Dwell | TimedTrajectory
 
 
 @dataclass(frozen=True)
@@ -304,6 +373,8 @@ def _sample_segment(seg: Segment, tau: FloatArray, model: RobotModel,
         s, v, a = seg.profile.evaluate(tau)
         unit = delta / span if span > 0.0 else np.zeros(n)
         return (seg.q_start + s[:, None] * unit, v[:, None] * unit, a[:, None] * unit)
+    if isinstance(seg, TimedTrajectory):
+        return seg.evaluate(tau)
     if isinstance(seg, JointSine):
         omega = 2.0 * math.pi / seg.period
         time = np.clip(tau, 0.0, seg.duration)

@@ -68,6 +68,7 @@ from .motion import (
 )
 from .pushes import PUSH_KEYS, parse_pushes
 from .share import config_path
+from .trajectory_file import read_trajectory
 from .truth import (
     DEFAULT_TRUTH_VALUES,
     JOINT_VECTORS,
@@ -95,7 +96,10 @@ _MOTION = {
                   'q_seed'),
     'joint_sine': ('type', 'home', 'joint_speed', 'joint_acceleration', 'segments'),
     'postures': ('type', 'joint_speed', 'joint_acceleration', 'dwell', 'postures', 'random'),
+    'trajectory': ('type', 'file'),
 }
+#: Keys naming files, resolved relative to the scenario file that names them.
+_FILE_KEYS = (('motion', 'file'), ('truth', 'urdf'))
 _GAUGE = ('position', 'axis', 'stiffness', 'radius')
 _CONTACT = ('name', 'kind', 'link', 'point', 'gauge', 'force', 'start', 'duration', 'ramp')
 
@@ -207,9 +211,20 @@ def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, An
     return out
 
 
+def _absolute_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Return ``data`` with the relative file names of :data:`_FILE_KEYS` made absolute."""
+    for section, key in _FILE_KEYS:
+        entry = data.get(section)
+        if isinstance(entry, Mapping) and isinstance(entry.get(key), str):
+            name = Path(entry[key])
+            if not name.is_absolute():
+                data[section] = {**entry, key: str((folder / name).resolve())}
+    return data
+
+
 def _resolve(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """Read a scenario file, applying its ``base`` (a scenario it extends) first."""
-    data = read_yaml(path)
+    data = _absolute_paths(read_yaml(path), path.parent)
     if 'base' not in data:
         return data
     base = data.pop('base')
@@ -496,6 +511,13 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     return tuple(program)
 
 
+def _plan_trajectory(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
+    """Read the ``file`` (relative paths: to the scenario file) as one periodic segment."""
+    segment = read_trajectory(Path(f.string('file')), model)
+    _check_height(f, 'file', model, segment.q)
+    return (segment,)
+
+
 def _parse_gauges(f: Fields, model: RobotModel) -> dict[str, Gauge]:
     raw = f.raw('gauges', {})
     if raw is None:
@@ -656,8 +678,10 @@ def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
         program, waypoints = _plan_cartesian(m, model)
     elif kind == 'joint_sine':
         program = _plan_joint_sine(m, model)
-    else:
+    elif kind == 'postures':
         program = _plan_postures(m, model)
+    else:
+        program = _plan_trajectory(m, model)
     if program_duration(program) <= 0.0:
         m.fail(None, dict(m.data), 'a motion that takes some time (all its segments are empty)')
     gauges = _parse_gauges(f, model)
