@@ -1,5 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The xArm 6 simulator behind the mock: scenarios, contacts, ground truth.
+"""The arm simulator behind the mock: scenarios, contacts, ground truth.
+
+The xArm 6 by default; any URDF serial arm through a scenario's ``truth``.
 
 ``load_scenario(name)`` reads and checks ``config/scenarios/<name>.yaml``; a
 :class:`Simulator` plays it on the true hardware (:mod:`.truth`) and reports what the
@@ -14,6 +16,7 @@ from .motion import (
     JointMove,
     JointSine,
     Payload,
+    TimedTrajectory,
     Trajectory,
     TrapezoidProfile,
     sample_program,
@@ -21,6 +24,7 @@ from .motion import (
 from .nominal import NominalParameters, load_nominal
 from .scenario import Scenario, load_scenario, parse_scenario, scenario_names, step_collision
 from .simulator import EPOCH_NS, SimRun, SimSample, Simulator
+from .trajectory_file import read_trajectory
 from .truth import DEFAULT_NOISE, DEFAULT_TRUTH_VALUES, NoiseLevels, Truth, make_truth
 
 __all__ = [
@@ -42,6 +46,7 @@ __all__ = [
     'SimRun',
     'SimSample',
     'Simulator',
+    'TimedTrajectory',
     'Trajectory',
     'TrapezoidProfile',
     'Truth',
@@ -50,6 +55,7 @@ __all__ = [
     'load_scenario',
     'make_truth',
     'parse_scenario',
+    'read_trajectory',
     'sample_program',
     'scenario_names',
     'step_collision',

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Scenarios: the one loader that turns ``config/scenarios/*.yaml`` into checked dataclasses.
 
-A scenario file says what the simulated xArm 6 does (``motion``), what it touches
+A scenario file says what the simulated arm (the xArm 6 unless ``truth`` names another)
+does (``motion``), what it touches
 (``gauges``, ``contacts``), how the hardware differs from the nominal model (``truth``,
 optional overrides of :data:`~nullspace_collision.sim.truth.DEFAULT_TRUTH_VALUES`) and how
 noisy the driver is (``noise``). Every value is in SI units (m, rad, s, N, kg, A). The loader
@@ -33,6 +34,21 @@ values replace), ``description`` (required), ``rate_hz`` (100), ``cycles`` (1), 
     arm rests ``dwell`` seconds at each (a payload hangs on the flange only while it rests),
     then returns to the first.
 
+``trajectory``
+    Plays ``file``, a timed joint trajectory (:mod:`.trajectory_file`, format
+    ``nullspace_collision-trajectory-v1``), as one periodic segment (command No.1); its
+    samples are used as they are at the file's rate, and interpolated (quintic Hermite)
+    at any other.
+
+A relative ``motion.file`` or ``truth.urdf`` is relative to the scenario file that names it.
+``truth`` may name another arm: ``urdf`` and ``tip_frame`` (the flange; default the xArm 6's
+``link_eef``), with the generic defaults of :func:`~.truth.generic_defaults`.
+
+``contacts`` entries: ``name``, ``kind`` (``manipulation``: at the TCP, or ``collision``:
+``link`` and ``point`` [m] in its frame), and either ``gauge`` or a prescribed ``force`` [N]
+from ``start`` [s] for ``duration`` [s] (none: to the end of the cycle), optionally with
+raised-cosine rise and fall of ``ramp`` [s] (at most half the duration).
+
 ``pushes`` (optional) draws seeded hand pushes on the links and tool presses at the TCP from
 a short description (:mod:`.pushes`); they are added to ``contacts``.
 """
@@ -51,7 +67,7 @@ import pinocchio as pin
 
 from ..arrays import FloatArray
 from ..core.model import RobotModel
-from ..exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
+from ..exceptions import ConfigError, InvalidValue, UnknownName
 from ..values import is_number
 from .arm import moving_links, reach, wrist_frame
 from .contact import Contact, ContactKind, Gauge, Pulse
@@ -69,16 +85,7 @@ from .motion import (
 from .pushes import PUSH_KEYS, parse_pushes
 from .share import config_path
 from .trajectory_file import read_trajectory
-from .truth import (
-    DEFAULT_TRUTH_VALUES,
-    JOINT_VECTORS,
-    MAX_DELAY,
-    NoiseLevels,
-    Truth,
-    arm_joints,
-    make_truth,
-    noise_levels,
-)
+from .truth import NoiseLevels, Truth, parse_truth
 
 __all__ = [
     'Scenario',
@@ -598,52 +605,6 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
     return tuple(contacts)
 
 
-def _parse_truth(f: Fields) -> Truth:
-    t = f.sub('truth', (*DEFAULT_TRUTH_VALUES, 'urdf', 'tip_frame'), {})
-    arm: dict[str, Any] = {}
-    if t.has('urdf'):
-        arm['urdf'] = Path(t.string('urdf'))
-        if not arm['urdf'].is_file():
-            t.fail('urdf', str(arm['urdf']), 'an existing URDF file (relative to the scenario '
-                   'file that names it)')
-    if t.has('tip_frame'):
-        arm['tip_frame'] = t.string('tip_frame')
-    try:
-        n = len(arm_joints(**arm))
-    except NullspaceCollisionError as err:
-        raise ConfigError(f'{f.source}: truth: {err}') from err
-    values: dict[str, Any] = {}
-    for key in JOINT_VECTORS:
-        if t.has(key):
-            values[key] = t.vector(key, n, low=0.0, high=1e4)
-    for key in ('tool_com', 'tcp_offset', 'tool_inertia'):
-        if t.has(key):
-            values[key] = t.vector(key, 3, low=-0.5, high=0.5)
-    if t.has('tool_mass'):
-        values['tool_mass'] = t.number('tool_mass', low=0.0, high=5.0, unit='kg')
-    if t.has('current_delay'):
-        values['current_delay'] = t.number('current_delay', low=0.0, high=MAX_DELAY, unit='s')
-    for key in ('link_mass_scale', 'link_inertia_scale', 'link_com_shift'):
-        if t.has(key):
-            mapping = t.raw(key)
-            if not isinstance(mapping, Mapping):
-                t.fail(key, mapping, 'a mapping from link name to its value')
-            values[key] = {str(k): (t.check_vector(f'{key}.{k}', v, 3, low=-0.1, high=0.1,
-                                                   unit='m')
-                                    if key == 'link_com_shift' else
-                                    t.check_number(f'{key}.{k}', v, low=0.5, high=2.0))
-                           for k, v in mapping.items()}
-    g = f.sub('noise', ('position_std', 'velocity_std', 'current_std', 'current_quantum',
-                        'float32'), {})
-    levels: dict[str, float | bool] = {}
-    for key in g.data:
-        levels[key] = g.boolean(key) if key == 'float32' else g.number(key, low=0.0)
-    try:
-        return make_truth(noise=noise_levels(**levels), **arm, **values)
-    except NullspaceCollisionError as err:
-        raise ConfigError(f'{f.source}: truth/noise: {err}') from err
-
-
 def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
                    name: str = 'scenario') -> Scenario:
     """Check a scenario mapping (as read from YAML) and plan its motion.
@@ -668,7 +629,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
         raise ConfigError(f'{source}: {err}') from err
     cycles = f.integer('cycles', 1, low=1, high=10000)
     loop = f.boolean('loop', False)
-    truth = _parse_truth(f)
+    truth = parse_truth(f)
     model = truth.model
     m = f.sub('motion', ('type', *sorted({k for v in _MOTION.values() for k in v})))
     kind = m.string('type', choices=tuple(_MOTION))

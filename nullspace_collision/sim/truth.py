@@ -73,9 +73,16 @@ import pinocchio as pin
 from ..arrays import FloatArray
 from ..core.compensation import FrictionParameters, sigmoid_friction
 from ..core.model import RobotModel
-from ..exceptions import DimensionMismatch, InvalidValue, UnknownName
+from ..exceptions import (
+    ConfigError,
+    DimensionMismatch,
+    InvalidValue,
+    NullspaceCollisionError,
+    UnknownName,
+)
 from ..values import is_number
 from .arm import link_names
+from .fields import Fields
 from .share import config_path
 
 __all__ = [
@@ -88,6 +95,7 @@ __all__ = [
     'is_xarm6',
     'make_truth',
     'noise_levels',
+    'parse_truth',
 ]
 
 
@@ -484,3 +492,54 @@ def noise_levels(**values: float | bool) -> NoiseLevels:
         if not is_number(value) or not (np.isfinite(value) and 0.0 <= value <= limits[name]):
             raise InvalidValue(f'noise.{name}', value, f'a value in [0, {limits[name]}]')
     return replace(DEFAULT_NOISE, **values)  # type: ignore[arg-type]
+
+
+def parse_truth(f: Fields) -> Truth:
+    """Return the truth a scenario's ``truth`` and ``noise`` mappings describe (``f``: the top).
+
+    Raises:
+        ConfigError: a malformed entry (names the file and the key) or a refused value.
+    """
+    t = f.sub('truth', (*DEFAULT_TRUTH_VALUES, 'urdf', 'tip_frame'), {})
+    arm: dict[str, Any] = {}
+    if t.has('urdf'):
+        arm['urdf'] = Path(t.string('urdf'))
+        if not arm['urdf'].is_file():
+            t.fail('urdf', str(arm['urdf']), 'an existing URDF file (relative to the scenario '
+                   'file that names it)')
+    if t.has('tip_frame'):
+        arm['tip_frame'] = t.string('tip_frame')
+    try:
+        n = len(arm_joints(**arm))
+    except NullspaceCollisionError as err:
+        raise ConfigError(f'{f.source}: truth: {err}') from err
+    values: dict[str, Any] = {}
+    for key in JOINT_VECTORS:
+        if t.has(key):
+            values[key] = t.vector(key, n, low=0.0, high=1e4)
+    for key in ('tool_com', 'tcp_offset', 'tool_inertia'):
+        if t.has(key):
+            values[key] = t.vector(key, 3, low=-0.5, high=0.5)
+    if t.has('tool_mass'):
+        values['tool_mass'] = t.number('tool_mass', low=0.0, high=5.0, unit='kg')
+    if t.has('current_delay'):
+        values['current_delay'] = t.number('current_delay', low=0.0, high=MAX_DELAY, unit='s')
+    for key in ('link_mass_scale', 'link_inertia_scale', 'link_com_shift'):
+        if t.has(key):
+            mapping = t.raw(key)
+            if not isinstance(mapping, Mapping):
+                t.fail(key, mapping, 'a mapping from link name to its value')
+            values[key] = {str(k): (t.check_vector(f'{key}.{k}', v, 3, low=-0.1, high=0.1,
+                                                   unit='m')
+                                    if key == 'link_com_shift' else
+                                    t.check_number(f'{key}.{k}', v, low=0.5, high=2.0))
+                           for k, v in mapping.items()}
+    g = f.sub('noise', ('position_std', 'velocity_std', 'current_std', 'current_quantum',
+                        'float32'), {})
+    levels: dict[str, float | bool] = {}
+    for key in g.data:
+        levels[key] = g.boolean(key) if key == 'float32' else g.number(key, low=0.0)
+    try:
+        return make_truth(noise=noise_levels(**levels), **arm, **values)
+    except NullspaceCollisionError as err:
+        raise ConfigError(f'{f.source}: truth/noise: {err}') from err
