@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Scenarios: the one loader that turns ``config/scenarios/*.yaml`` into checked dataclasses.
 
-A scenario file says what the simulated xArm 6 does (``motion``), what it touches
+A scenario file says what the simulated arm (the xArm 6 unless ``truth`` names another)
+does (``motion``), what it touches
 (``gauges``, ``contacts``), how the hardware differs from the nominal model (``truth``,
 optional overrides of :data:`~nullspace_collision.sim.truth.DEFAULT_TRUTH_VALUES`) and how
 noisy the driver is (``noise``). Every value is in SI units (m, rad, s, N, kg, A). The loader
@@ -33,6 +34,21 @@ values replace), ``description`` (required), ``rate_hz`` (100), ``cycles`` (1), 
     arm rests ``dwell`` seconds at each (a payload hangs on the flange only while it rests),
     then returns to the first.
 
+``trajectory``
+    Plays ``file``, a timed joint trajectory (:mod:`.trajectory_file`, format
+    ``nullspace_collision-trajectory-v1``), as one periodic segment (command No.1); its
+    samples are used as they are at the file's rate, and interpolated (quintic Hermite)
+    at any other.
+
+A relative ``motion.file`` or ``truth.urdf`` is relative to the scenario file that names it.
+``truth`` may name another arm: ``urdf`` and ``tip_frame`` (the flange; default the xArm 6's
+``link_eef``), with the generic defaults of :func:`~.truth.generic_defaults`.
+
+``contacts`` entries: ``name``, ``kind`` (``manipulation``: at the TCP, or ``collision``:
+``link`` and ``point`` [m] in its frame), and either ``gauge`` or a prescribed ``force`` [N]
+from ``start`` [s] for ``duration`` [s] (none: to the end of the cycle), optionally with
+raised-cosine rise and fall of ``ramp`` [s] (at most half the duration).
+
 ``pushes`` (optional) draws seeded hand pushes on the links and tool presses at the TCP from
 a short description (:mod:`.pushes`); they are added to ``contacts``.
 """
@@ -51,9 +67,10 @@ import pinocchio as pin
 
 from ..arrays import FloatArray
 from ..core.model import RobotModel
-from ..exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
+from ..exceptions import ConfigError, InvalidValue, UnknownName
 from ..values import is_number
-from .contact import Contact, ContactKind, Gauge
+from .arm import moving_links, reach, wrist_frame
+from .contact import Contact, ContactKind, Gauge, Pulse
 from .fields import Fields, read_yaml
 from .motion import (
     CartesianLine,
@@ -67,7 +84,8 @@ from .motion import (
 )
 from .pushes import PUSH_KEYS, parse_pushes
 from .share import config_path
-from .truth import DEFAULT_TRUTH_VALUES, NoiseLevels, Truth, make_truth, noise_levels
+from .trajectory_file import read_trajectory
+from .truth import NoiseLevels, Truth, parse_truth
 
 __all__ = [
     'Scenario',
@@ -85,9 +103,12 @@ _MOTION = {
                   'q_seed'),
     'joint_sine': ('type', 'home', 'joint_speed', 'joint_acceleration', 'segments'),
     'postures': ('type', 'joint_speed', 'joint_acceleration', 'dwell', 'postures', 'random'),
+    'trajectory': ('type', 'file'),
 }
+#: Keys naming files, resolved relative to the scenario file that names them.
+_FILE_KEYS = (('motion', 'file'), ('truth', 'urdf'))
 _GAUGE = ('position', 'axis', 'stiffness', 'radius')
-_CONTACT = ('name', 'kind', 'link', 'point', 'gauge', 'force', 'start', 'duration')
+_CONTACT = ('name', 'kind', 'link', 'point', 'gauge', 'force', 'start', 'duration', 'ramp')
 
 #: Cartesian paths are checked every this many metres.
 PATH_CHECK_STEP = 0.002
@@ -95,8 +116,6 @@ PATH_CHECK_STEP = 0.002
 SINGULARITY_MARGIN = 0.02
 #: Lowest height of the wrist and the TCP above the base plane [m] for joint-space motions.
 MIN_HEIGHT = 0.05
-#: Largest xArm 6 reach from the base [m] (catches millimetres written for metres).
-REACH = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,9 +218,20 @@ def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, An
     return out
 
 
+def _absolute_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Return ``data`` with the relative file names of :data:`_FILE_KEYS` made absolute."""
+    for section, key in _FILE_KEYS:
+        entry = data.get(section)
+        if isinstance(entry, Mapping) and isinstance(entry.get(key), str):
+            name = Path(entry[key])
+            if not name.is_absolute():
+                data[section] = {**entry, key: str((folder / name).resolve())}
+    return data
+
+
 def _resolve(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """Read a scenario file, applying its ``base`` (a scenario it extends) first."""
-    data = read_yaml(path)
+    data = _absolute_paths(read_yaml(path), path.parent)
     if 'base' not in data:
         return data
     base = data.pop('base')
@@ -252,14 +282,17 @@ def _joint_vector(f: Fields, name: str, value: Any, model: RobotModel) -> FloatA
 
 
 def _lowest(model: RobotModel, postures: FloatArray) -> tuple[str, float]:
-    """Return the lowest of the wrist (``link5``) and the TCP over ``postures`` (frame, z [m])."""
+    """Return the lowest of the wrist and the TCP over ``postures`` (frame, z [m]).
+
+    The wrist is :func:`~.arm.wrist_frame` (``link5`` on the xArm 6).
+    """
     lowest = ('', np.inf)
-    for q in postures:
-        for frame, offset in (('link5', (0.0, 0.0, 0.0)),
-                              (model.tip_frame, model.tcp_offset)):
-            z = float(model.frame_pose(q, frame, offset)[2, 3])
-            if z < lowest[1]:
-                lowest = (frame, z)
+    for frame, offset in ((wrist_frame(model), (0.0, 0.0, 0.0)),
+                          (model.tip_frame, model.tcp_offset)):
+        z = np.asarray(model.frame_pose(postures, frame, offset))[..., 2, 3].reshape(-1)
+        k = int(np.argmin(z))
+        if z[k] < lowest[1]:
+            lowest = (frame, float(z[k]))
     return lowest
 
 
@@ -299,10 +332,12 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
     if not isinstance(raw, Mapping) or not raw:
         f.fail('waypoints', raw, 'a mapping from command number to [x, y, z] [m]')
     waypoints: dict[int, FloatArray] = {}
+    bound = reach(model)
     for key, value in raw.items():
         if not is_number(key, integer=True) or key < 1:
             f.fail(f'waypoints.{key}', key, 'a command number (integer >= 1) as the key')
-        point = f.check_vector(f'waypoints.{key}', value, 3, low=-REACH, high=REACH, unit='m')
+        point = f.check_vector(f'waypoints.{key}', value, 3, low=-bound, high=bound,
+                                unit='m')
         waypoints[key] = point
     sequence = f.items('sequence')
     if len(sequence) < 2:
@@ -483,7 +518,14 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     return tuple(program)
 
 
-def _parse_gauges(f: Fields) -> dict[str, Gauge]:
+def _plan_trajectory(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
+    """Read the ``file`` (relative paths: to the scenario file) as one periodic segment."""
+    segment = read_trajectory(Path(f.string('file')), model)
+    _check_height(f, 'file', model, segment.q)
+    return (segment,)
+
+
+def _parse_gauges(f: Fields, model: RobotModel) -> dict[str, Gauge]:
     raw = f.raw('gauges', {})
     if raw is None:
         return {}
@@ -491,9 +533,10 @@ def _parse_gauges(f: Fields) -> dict[str, Gauge]:
         f.fail('gauges', raw, 'a mapping from gauge name to its position, axis, stiffness '
                'and radius')
     gauges: dict[str, Gauge] = {}
+    bound = reach(model)
     for name, entry in raw.items():
         g = Fields(entry, f.source, f'gauges.{name}', _GAUGE)
-        position = g.vector('position', 3, low=-REACH, high=REACH, unit='m')
+        position = g.vector('position', 3, low=-bound, high=bound, unit='m')
         axis = g.vector('axis', 3, low=-1.0, high=1.0)
         norm = float(np.linalg.norm(axis))
         if abs(norm - 1.0) > 1e-6:
@@ -512,8 +555,7 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
                     cycle: float) -> tuple[Contact, ...]:
     contacts: list[Contact] = []
     names: set[str] = set()
-    moving = [name for name in model.frame_names
-              if name not in ('universe', 'link_base') and not name.startswith('joint')]
+    moving = moving_links(model)
     for i, entry in enumerate(f.items('contacts', [])):
         g = Fields(entry, f.source, f'contacts[{i}]', _CONTACT)
         name = g.string('name')
@@ -537,10 +579,10 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
             g.fail(None, dict(entry), 'exactly one of gauge (a gauge name) or force [N]')
         if has_gauge:
             gauge_name = g.string('gauge', choices=tuple(gauges))
-            for key in ('start', 'duration'):
+            for key in ('start', 'duration', 'ramp'):
                 if g.has(key):
-                    g.fail(key, g.raw(key), 'no start or duration: a gauge presses whenever '
-                           'the point touches it')
+                    g.fail(key, g.raw(key), 'no start, duration or ramp: a gauge presses '
+                           'whenever the point touches it')
             contacts.append(Contact(name, kind, frame, offset, gauge=gauges[gauge_name]))
             continue
         force = g.vector('force', 3, low=-500.0, high=500.0, unit='N')
@@ -550,41 +592,17 @@ def _parse_contacts(f: Fields, model: RobotModel, gauges: Mapping[str, Gauge],
         duration = g.raw('duration', None)
         if duration is not None:
             duration = g.number('duration', low=0.0, high=cycle, unit='s', low_open=True)
+        if g.has('ramp'):  # a raised-cosine rise and fall: one pulse
+            if duration is None:
+                g.fail('ramp', g.raw('ramp'), 'a ramp only with a duration [s]')
+            ramp = g.number('ramp', low=0.0, high=0.5 * duration, unit='s, at most half '
+                            'the duration')
+            pulse = Pulse(start=start, duration=duration, ramp=ramp, offset=offset, force=force)
+            contacts.append(Contact(name, kind, frame, offset, pulses=(pulse,)))
+            continue
         contacts.append(Contact(name, kind, frame, offset, force=force,
                                 start=start, duration=duration))
     return tuple(contacts)
-
-
-def _parse_truth(f: Fields) -> Truth:
-    t = f.sub('truth', tuple(DEFAULT_TRUTH_VALUES), {})
-    values: dict[str, Any] = {}
-    for key in ('torque_constants', 'friction_s', 'friction_alpha', 'friction_viscous'):
-        if t.has(key):
-            values[key] = t.vector(key, 6, low=0.0, high=1e4)
-    for key in ('tool_com', 'tcp_offset', 'tool_inertia'):
-        if t.has(key):
-            values[key] = t.vector(key, 3, low=-0.5, high=0.5)
-    if t.has('tool_mass'):
-        values['tool_mass'] = t.number('tool_mass', low=0.0, high=5.0, unit='kg')
-    for key in ('link_mass_scale', 'link_com_shift'):
-        if t.has(key):
-            mapping = t.raw(key)
-            if not isinstance(mapping, Mapping):
-                t.fail(key, mapping, 'a mapping from link name to its value')
-            values[key] = {str(k): (t.check_number(f'{key}.{k}', v, low=0.5, high=2.0)
-                                    if key == 'link_mass_scale' else
-                                    t.check_vector(f'{key}.{k}', v, 3, low=-0.1, high=0.1,
-                                                   unit='m'))
-                           for k, v in mapping.items()}
-    n = f.sub('noise', ('position_std', 'velocity_std', 'current_std', 'current_quantum',
-                        'float32'), {})
-    levels: dict[str, float | bool] = {}
-    for key in n.data:
-        levels[key] = n.boolean(key) if key == 'float32' else n.number(key, low=0.0)
-    try:
-        return make_truth(noise=noise_levels(**levels), **values)
-    except NullspaceCollisionError as err:
-        raise ConfigError(f'{f.source}: truth/noise: {err}') from err
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
@@ -611,7 +629,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
         raise ConfigError(f'{source}: {err}') from err
     cycles = f.integer('cycles', 1, low=1, high=10000)
     loop = f.boolean('loop', False)
-    truth = _parse_truth(f)
+    truth = parse_truth(f)
     model = truth.model
     m = f.sub('motion', ('type', *sorted({k for v in _MOTION.values() for k in v})))
     kind = m.string('type', choices=tuple(_MOTION))
@@ -621,11 +639,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = '<mapping>',
         program, waypoints = _plan_cartesian(m, model)
     elif kind == 'joint_sine':
         program = _plan_joint_sine(m, model)
-    else:
+    elif kind == 'postures':
         program = _plan_postures(m, model)
+    else:
+        program = _plan_trajectory(m, model)
     if program_duration(program) <= 0.0:
         m.fail(None, dict(m.data), 'a motion that takes some time (all its segments are empty)')
-    gauges = _parse_gauges(f)
+    gauges = _parse_gauges(f, model)
     contacts = _parse_contacts(f, model, gauges, program_duration(program))
     if f.raw('pushes', None) is not None:  # null: none (a variant may drop its base's)
         pushed = parse_pushes(f.sub('pushes', PUSH_KEYS), truth, program)
