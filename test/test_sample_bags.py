@@ -35,7 +35,7 @@ MANIFEST = {
     'manipulation_only': ('manipulation_only', 2, ALL, 7568),
     'collision_only': ('collision_only', 3, ALL, 7582),
     'free_motion': ('free_motion', 4, ALL, 7950),
-    'paper_u_cycle_fast100': ('paper_u_cycle_fast100', 5, ALL, 1952),
+    'paper_u_cycle_fast100': ('paper_u_cycle_fast100', 5, ALL, 2152),
     'ident_friction': ('ident_friction', 11, IDENT, 10650),
     'ident_torque_constants': ('ident_torque_constants', 12, IDENT, 4688),
     'ident_gravity': ('ident_gravity', 13, IDENT, 27004),

@@ -54,6 +54,34 @@ def test_trapezoid_velocity_is_the_derivative_of_position(distance, speed, accel
     np.testing.assert_allclose((s1 - s0) / (2 * h), v, rtol=1e-4, atol=1e-9 * speed)
 
 
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(distance=st.floats(1e-3, 2.0), speed=st.floats(1e-2, 2.0),
+       accel=st.floats(1e-1, 10.0), smoothing=st.floats(1e-3, 0.2))
+def test_a_jerk_limited_profile_is_smooth_and_keeps_its_limits(distance, speed, accel,
+                                                               smoothing):
+    """With smoothing w: rest to rest in T + w, within speed and acceleration, smooth.
+
+    The acceleration is continuous with jerk at most 2 a / w, and v and a are the
+    derivatives of s and v.
+    """
+    plain = TrapezoidProfile(distance, speed, accel)
+    profile = TrapezoidProfile(distance, speed, accel, smoothing)
+    assert profile.duration == pytest.approx(plain.duration + smoothing, rel=1e-12)
+    t = np.linspace(0.0, profile.duration, 20001)
+    s, v, a = profile.evaluate(t)
+    assert s[0] == 0.0 and s[-1] == pytest.approx(distance, rel=1e-9, abs=1e-15)
+    assert v[0] == 0.0 and abs(v[-1]) < 1e-9 and abs(a[-1]) < 1e-9 * max(accel, 1.0)
+    assert np.all(v >= -1e-12) and np.all(v <= speed * (1 + 1e-9))
+    assert np.all(np.abs(a) <= accel * (1 + 1e-9))
+    dt = t[1] - t[0]
+    jerk = 2.0 * accel / smoothing
+    assert np.abs(np.diff(a)).max() / dt <= jerk * (1 + 1e-6)
+    # central differences err by dt^2/6 times the third derivative (the jerk) where smooth,
+    # by dt times the jerk where the jerk steps
+    np.testing.assert_allclose(np.gradient(s, dt)[1:-1], v[1:-1], atol=dt**2 * jerk + 1e-9)
+    np.testing.assert_allclose(np.gradient(v, dt)[1:-1], a[1:-1], atol=dt * jerk + 1e-9)
+
+
 def test_cartesian_line_velocities_are_exact(model):
     """On a U-cycle line, dq and ddq equal the finite differences of q and dq."""
     sc = load_scenario('paper_u_cycle_fast100')

@@ -177,7 +177,7 @@ def test_step_collision_builds_a_checked_variant():
         step_collision('link4', [0.0, 0.0, 0.0], [0.0, 0.0, 20.0], 1e4)
 
 
-@pytest.mark.parametrize('time', [0.7, 3.4, 8.3, 11.5])
+@pytest.mark.parametrize('time', [0.7, 3.4, 8.3, 11.9])
 def test_step_collision_hits_link6_during_a_fast_pick_and_place_move(time):
     """A 20 N step on link6 while the arm moves at over 1 rad/s, flagged exactly in its window.
 

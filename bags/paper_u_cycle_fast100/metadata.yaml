@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 19510000000
+    nanoseconds: 21510000000
   starting_time:
     nanoseconds_since_epoch: 1700000000000000000
-  message_count: 9760
+  message_count: 10760
   topics_with_message_count:
   - topic_metadata:
       name: /joint_states
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: ''
-    message_count: 1952
+    message_count: 2152
   - topic_metadata:
       name: /mock_xarm/command_number
       type: std_msgs/msg/Int32
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: ''
-    message_count: 1952
+    message_count: 2152
   - topic_metadata:
       name: /mock_xarm/ground_truth/collision
       type: std_msgs/msg/Bool
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: ''
-    message_count: 1952
+    message_count: 2152
   - topic_metadata:
       name: /mock_xarm/ground_truth/manipulation_wrench
       type: geometry_msgs/msg/WrenchStamped
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: ''
-    message_count: 1952
+    message_count: 2152
   - topic_metadata:
       name: /mock_xarm/ground_truth/collision_wrench
       type: geometry_msgs/msg/WrenchStamped
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: ''
-    message_count: 1952
+    message_count: 2152
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -126,8 +126,8 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 1700000000000000000
     duration:
-      nanoseconds: 19510000000
-    message_count: 9760
+      nanoseconds: 21510000000
+    message_count: 10760
   custom_data:
     generator: nullspace-collision simulate
     scenario: paper_u_cycle_fast100

@@ -9,3 +9,4 @@ cycles: 4
 motion:
   speed: 0.100          # [m/s]
   acceleration: 1.0     # [m/s^2]
+  jerk: 20.0          # [m/s^3]: the acceleration ramps over 50 ms (S-curve)

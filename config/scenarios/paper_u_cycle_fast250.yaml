@@ -9,3 +9,4 @@ cycles: 8
 motion:
   speed: 0.250          # [m/s]
   acceleration: 2.5     # [m/s^2]
+  jerk: 50.0          # [m/s^3]: the acceleration ramps over 50 ms (S-curve)

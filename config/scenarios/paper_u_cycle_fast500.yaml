@@ -11,3 +11,4 @@ cycles: 16
 motion:
   speed: 0.500          # [m/s]
   acceleration: 5.0     # [m/s^2]
+  jerk: 100.0         # [m/s^3]: the acceleration ramps over 50 ms (S-curve)

@@ -20,6 +20,7 @@ without it only ``--min-height`` bounds the workspace).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import json
 import math
 from pathlib import Path
@@ -199,7 +200,7 @@ class _Progress:
 
 
 def _comments(excitation: Excitation, settings: ExcitationSettings, urdf: str, tip: str,
-              command_line: str) -> dict[str, str]:
+              tcp: Sequence[float], command_line: str) -> dict[str, str]:
     """Return the free ``# key: value`` comments of the trajectory file."""
     def numbers(values: Any) -> str:
         return ' '.join(f'{float(v):.6g}' for v in np.ravel(values))
@@ -210,6 +211,7 @@ def _comments(excitation: Excitation, settings: ExcitationSettings, urdf: str, t
         'generator': f'nullspace_collision {__version__} excitation (finite Fourier series, '
                      f'SLSQP on the condition number)',
         'urdf': Path(urdf).name, 'tip_frame': tip,
+        'tcp_offset': ' '.join(repr(float(v)) for v in tcp),
         'start': ' '.join(repr(float(v)) for v in settings.start),
         'harmonics': str(settings.harmonics), 'optimised_period': repr(settings.period),
         'slow_down': repr(settings.slow_down), 'seed': str(settings.seed),
@@ -237,6 +239,7 @@ def _command_line(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> 
     words = ['nullspace-collision', 'excitation', '-o', str(args.output), '--rate',
              _number(args.rate)]
     for option, dest in (('--urdf', 'urdf'), ('--tip-frame', 'tip_frame'),
+                         ('--tcp-offset', 'tcp_offset'),
                          ('--start', 'start'), ('--box', 'box'), ('--min-height', 'min_height'),
                          ('--wrist-frame', 'wrist_frame'), ('--period', 'period'),
                          ('--harmonics', 'harmonics'),
@@ -307,7 +310,8 @@ def run(args: argparse.Namespace, defaults: dict[str, Any], out: TextIO | None =
     default_urdf = args.urdf is None
     urdf = str(shipped_urdf()) if default_urdf else args.urdf
     try:
-        model = RobotModel.from_urdf(urdf, tip_frame=args.tip_frame)
+        model = RobotModel.from_urdf(urdf, tip_frame=args.tip_frame,
+                                     tcp_offset=args.tcp_offset)
     except UnknownName as err:
         raise ConfigError(f'--tip-frame: {err}') from err
     settings = _settings(args, default_urdf)
@@ -323,7 +327,7 @@ def run(args: argparse.Namespace, defaults: dict[str, Any], out: TextIO | None =
     finally:
         progress.close()
     seconds = time.monotonic() - began
-    comments = _comments(excitation, settings, urdf, args.tip_frame,
+    comments = _comments(excitation, settings, urdf, args.tip_frame, args.tcp_offset,
                          _command_line(args, defaults))
     path = write_trajectory(args.output, excitation.trajectory, comments)
     plot = None
@@ -371,6 +375,9 @@ def register(subparsers: Any) -> None:
     add('-o', '--output', required=True, metavar='FILE', help='trajectory file to write (CSV)')
     add('--urdf', metavar='URDF', help='robot description (default: the shipped xArm 6)')
     add('--tip-frame', default='link_eef', help='TCP frame (default: link_eef)')
+    add('--tcp-offset', type=_numbers, default=(0.0, 0.0, 0.0), metavar='X,Y,Z',
+        help='the TCP of your tool in --tip-frame [m]: the box and the least height apply '
+             'to it (default 0,0,0: the flange)')
     add('--start', type=_numbers, metavar='Q1,..,QN',
         help=f'start and end posture [rad] (default for the xArm 6: '
              f'{",".join(f"{v:g}" for v in DEFAULT_START)}; required with --urdf)')

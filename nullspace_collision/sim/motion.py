@@ -56,17 +56,26 @@ __all__ = [
 
 @dataclass(frozen=True)
 class TrapezoidProfile:
-    """A rest-to-rest trapezoidal (or triangular) profile over ``distance``.
+    """A rest-to-rest trapezoidal (or triangular) profile over ``distance``, jerk-limited.
+
+    With ``smoothing`` ``w > 0`` the trapezoid's position is averaged over a moving window of
+    ``w`` seconds: the acceleration then ramps over ``w`` instead of jumping (jerk at most
+    ``2 acceleration / w``; a trapezoidal acceleration, as the S-curves of robot controllers),
+    with the same peak speed and acceleration, and the move lasts ``w`` longer. A step of the
+    acceleration between two samples is a step of the motor torque no real drive makes: the
+    controllers of arms limit jerk (the xArm's ``set_tcp_jerk`` and ``set_joint_jerk``).
 
     Attributes:
         distance: path length [m or rad] (``>= 0``).
         speed: cruise speed limit [m/s or rad/s] (``> 0``).
         acceleration: acceleration and deceleration [m/s² or rad/s²] (``> 0``).
+        smoothing: the acceleration's ramp time ``w`` [s] (``0``: the plain trapezoid).
     """
 
     distance: float
     speed: float
     acceleration: float
+    smoothing: float = 0.0
 
     @property
     def ramp_time(self) -> float:
@@ -84,37 +93,57 @@ class TrapezoidProfile:
     @property
     def duration(self) -> float:
         """Return the time from rest to rest [s]."""
-        ramp = self.ramp_time
         if self.distance == 0.0:
             return 0.0
+        return self._trapezoid_duration() + self.smoothing
+
+    def _trapezoid_duration(self) -> float:
+        ramp = self.ramp_time
         cruise = (self.distance - self.acceleration * ramp * ramp) / self.peak_speed
         return 2.0 * ramp + max(cruise, 0.0)
 
-    def evaluate(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Return position, speed and acceleration along the path at times ``t`` [s].
-
-        Times before 0 give the start at rest, after :attr:`duration` the end at rest.
-        """
-        time = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        a, ramp, total = self.acceleration, self.ramp_time, self.duration
+    def _trapezoid(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                  FloatArray]:
+        """Return the plain trapezoid's integral of position, position, speed, acceleration."""
+        a, ramp = self.acceleration, self.ramp_time
+        total = self._trapezoid_duration() if self.distance > 0.0 else 0.0
+        time = np.clip(t, 0.0, total)
         vmax = a * ramp
+        area = np.empty_like(time)
         s = np.empty_like(time)
         v = np.empty_like(time)
         acc = np.zeros_like(time)
         up = time < ramp
         down = time > total - ramp
         cruise = ~(up | down)
-        s[up] = 0.5 * a * time[up] ** 2
-        v[up] = a * time[up]
-        acc[up] = a
-        s[cruise] = 0.5 * a * ramp**2 + vmax * (time[cruise] - ramp)
-        v[cruise] = vmax
+        s_ramp, area_ramp = 0.5 * a * ramp**2, a * ramp**3 / 6.0
+        s[up], v[up], acc[up] = 0.5 * a * time[up] ** 2, a * time[up], a
+        area[up] = a * time[up] ** 3 / 6.0
+        into = time[cruise] - ramp
+        s[cruise], v[cruise] = s_ramp + vmax * into, vmax
+        area[cruise] = area_ramp + s_ramp * into + 0.5 * vmax * into**2
         left = total - time[down]
-        s[down] = self.distance - 0.5 * a * left**2
-        v[down] = a * left
-        acc[down] = -a
+        start = total - ramp  # where the deceleration begins
+        area_start = area_ramp + s_ramp * (start - ramp) + 0.5 * vmax * (start - ramp) ** 2
+        s[down], v[down], acc[down] = self.distance - 0.5 * a * left**2, a * left, -a
+        area[down] = (area_start + self.distance * (time[down] - start)
+                      - a * (ramp**3 - left**3) / 6.0)
         acc[time >= total] = 0.0
-        return s, v, acc
+        after = np.maximum(np.asarray(t, dtype=float) - total, 0.0)  # at rest at the end
+        return area + self.distance * after, s, v, acc
+
+    def evaluate(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Return position, speed and acceleration along the path at times ``t`` [s].
+
+        Times before 0 give the start at rest, after :attr:`duration` the end at rest.
+        """
+        time = np.asarray(t, dtype=float)
+        area, s, v, acc = self._trapezoid(time)
+        w = self.smoothing
+        if w <= 0.0:
+            return s, v, acc
+        area_w, s_w, v_w, _ = self._trapezoid(time - w)
+        return (area - area_w) / w, (s - s_w) / w, (v - v_w) / w
 
 
 @dataclass(frozen=True)

@@ -19,12 +19,15 @@ values replace), ``description`` (required), ``rate_hz`` (100), ``cycles`` (1), 
 ``cartesian``
     TCP lines at fixed orientation ``orientation_rpy`` [rad] through ``waypoints`` (number ->
     ``[x, y, z]`` [m]) in the order ``sequence`` at ``speed`` [m/s] with ``acceleration``
-    [m/s²]. Waypoint k is the target of command No. k; the cycle starts at the target of the
+    [m/s²] (and, optionally, ``jerk`` [m/s³]: the acceleration then ramps over
+    ``acceleration / jerk`` seconds instead of jumping, as robot controllers' S-curves do).
+    Waypoint k is the target of command No. k; the cycle starts at the target of the
     sequence's last command, so it is closed. ``q_seed`` [rad] picks the IK branch.
 ``joint_sine``
     From ``home`` [rad], each entry of ``segments`` (``joint``, ``amplitude`` [rad], ``period``
     [s], ``periods``, optional ``centre`` [rad]) moves there and oscillates one joint; then
-    back home. Moves run at ``joint_speed`` [rad/s] and ``joint_acceleration`` [rad/s²].
+    back home. Moves run at ``joint_speed`` [rad/s] and ``joint_acceleration`` [rad/s²]
+    (optionally jerk-limited by ``joint_jerk`` [rad/s³], as ``jerk`` above).
 ``postures``
     Joint-space moves through ``postures`` (a list of ``[q1..q6]`` [rad] or mappings with
     ``q``, ``dwell`` [s], ``payload_mass`` [kg], ``payload_com`` [m] in ``link_eef``), plus
@@ -99,10 +102,13 @@ __all__ = [
 _TOP = ('description', 'rate_hz', 'cycles', 'loop', 'truth', 'noise', 'motion', 'gauges',
         'contacts', 'pushes')
 _MOTION = {
-    'cartesian': ('type', 'orientation_rpy', 'speed', 'acceleration', 'waypoints', 'sequence',
+    'cartesian': ('type', 'orientation_rpy', 'speed', 'acceleration', 'jerk', 'waypoints',
+                  'sequence',
                   'q_seed'),
-    'joint_sine': ('type', 'home', 'joint_speed', 'joint_acceleration', 'segments'),
-    'postures': ('type', 'joint_speed', 'joint_acceleration', 'dwell', 'postures', 'random'),
+    'joint_sine': ('type', 'home', 'joint_speed', 'joint_acceleration', 'joint_jerk',
+                   'segments'),
+    'postures': ('type', 'joint_speed', 'joint_acceleration', 'joint_jerk', 'dwell', 'postures',
+                 'random'),
     'trajectory': ('type', 'file'),
 }
 #: Keys naming files, resolved relative to the scenario file that names them.
@@ -328,6 +334,7 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
     rotation = pin.rpy.rpyToMatrix(*rpy)
     speed = f.number('speed', low=0.0, high=1.0, unit='m/s', low_open=True)
     accel = f.number('acceleration', low=0.0, high=10.0, unit='m/s^2', low_open=True)
+    smoothing = _smoothing(f, 'jerk', accel, 'm/s^3')
     raw = f.raw('waypoints')
     if not isinstance(raw, Mapping) or not raw:
         f.fail('waypoints', raw, 'a mapping from command number to [x, y, z] [m]')
@@ -383,7 +390,7 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
         q_seg_start.setflags(write=False)
         program.append(CartesianLine(
             command=int(cmd), start=previous, end=target, rotation=rotation,
-            profile=TrapezoidProfile(length, speed, accel), q_start=q_seg_start))
+            profile=TrapezoidProfile(length, speed, accel, smoothing), q_start=q_seg_start))
         q = q_line
         previous = target
     if np.max(np.abs(q - q_first)) > 1e-6:
@@ -392,14 +399,24 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
     return tuple(program), waypoints
 
 
-def _joint_profile(delta: FloatArray, speed: float, accel: float) -> TrapezoidProfile:
-    return TrapezoidProfile(float(np.max(np.abs(delta))), speed, accel)
+def _smoothing(f: Fields, name: str, accel: float, unit: str) -> float:
+    """Return the acceleration ramp time of an optional jerk limit ``name`` (0: none) [s]."""
+    if not f.has(name):
+        return 0.0
+    jerk = f.number(name, low=0.0, high=1.0e5, unit=unit, low_open=True)
+    return accel / jerk
+
+
+def _joint_profile(delta: FloatArray, speed: float, accel: float,
+                   smoothing: float = 0.0) -> TrapezoidProfile:
+    return TrapezoidProfile(float(np.max(np.abs(delta))), speed, accel, smoothing)
 
 
 def _plan_joint_sine(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     home = _joint_vector(f, 'home', f.raw('home'), model)
     speed = f.number('joint_speed', low=0.0, high=3.14, unit='rad/s', low_open=True)
     accel = f.number('joint_acceleration', low=0.0, high=20.0, unit='rad/s^2', low_open=True)
+    smoothing = _smoothing(f, 'joint_jerk', accel, 'rad/s^3')
     entries = f.items('segments')
     if not entries:
         f.fail('segments', entries, 'at least one segment')
@@ -428,12 +445,14 @@ def _plan_joint_sine(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
         _check_height(g, 'centre', model, _move_samples(start, centre + (centre - start), 11))
         if np.any(start != q):
             _check_height(g, 'centre', model, _move_samples(q, start))
-            program.append(JointMove(i + 1, q, start, _joint_profile(start - q, speed, accel)))
+            program.append(JointMove(i + 1, q, start,
+                                     _joint_profile(start - q, speed, accel, smoothing)))
         program.append(sine)
         q = start
     if np.any(q != home):
         _check_height(f, 'home', model, _move_samples(q, home))
-        program.append(JointMove(len(entries), q, home, _joint_profile(home - q, speed, accel)))
+        program.append(JointMove(len(entries), q, home, _joint_profile(home - q, speed, accel,
+                                                                  smoothing)))
     return tuple(program)
 
 
@@ -453,6 +472,7 @@ def _near(g: Fields, model: RobotModel) -> list[tuple[int, float, float, float]]
 def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     speed = f.number('joint_speed', low=0.0, high=3.14, unit='rad/s', low_open=True)
     accel = f.number('joint_acceleration', low=0.0, high=20.0, unit='rad/s^2', low_open=True)
+    smoothing = _smoothing(f, 'joint_jerk', accel, 'rad/s^3')
     dwell = f.number('dwell', 1.0, low=0.0, high=600.0, unit='s')
     stops: list[tuple[FloatArray, float, Payload]] = []
     for i, entry in enumerate(f.items('postures')):
@@ -504,7 +524,7 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     for i, (q, rest, payload) in enumerate(stops):
         if i > 0:
             program.append(JointMove(i + 1, previous, q, _joint_profile(q - previous, speed,
-                                                                        accel)))
+                                                                        accel, smoothing)))
         if rest > 0.0:
             program.append(Dwell(i + 1, q, rest, payload))
         previous = q
@@ -512,7 +532,7 @@ def _plan_postures(f: Fields, model: RobotModel) -> tuple[Segment, ...]:
     _check_height(f, 'postures', model, _move_samples(previous, first))
     if len(stops) > 1:
         program.append(JointMove(1, previous, first, _joint_profile(first - previous, speed,
-                                                                    accel)))
+                                                                    accel, smoothing)))
     if not program:
         program.append(Dwell(1, first, dwell))
     return tuple(program)
