@@ -382,7 +382,8 @@ def test_write_threshold_adds_the_key_or_creates_the_file(tmp_path: Path) -> Non
 
 
 # -- the simulator, bags and the CLI -----------------------------------------------------------
-SEEDS = {'ident_friction': 11, 'ident_torque_constants': 12, 'ident_gravity': 13}
+SEEDS = {'ident_friction': 11, 'ident_torque_constants': 12, 'ident_gravity': 13,
+         'ident_dynamics': 14}
 
 
 def write_bag(run, path: Path, ground_truth: bool = False) -> Path:  # type: ignore[no-untyped-def]
@@ -418,7 +419,7 @@ def identify_args(bags: dict[str, Path], out: Path) -> list[str]:
     return ['identify', '--friction', str(bags['ident_friction']),
             '--torque-constants', str(bags['ident_torque_constants']),
             '--payloads', str(bags['payloads']), '--gravity', str(bags['ident_gravity']),
-            '-o', str(out)]
+            '--dynamics', str(bags['ident_dynamics']), '-o', str(out)]
 
 
 @pytest.fixture(scope='module')
@@ -629,6 +630,11 @@ def test_shipped_mock_parameters_are_regenerated_by_the_cli(
     assert again.kinematics_sha256 == shipped.kinematics_sha256
     assert math.isclose(again.statistics['gravity']['rms_Nm'],
                         shipped.statistics['gravity']['rms_Nm'], rel_tol=1e-6)
+    assert again.dynamics is not None and shipped.dynamics is not None
+    np.testing.assert_array_equal(again.dynamics.basis.base_columns,
+                                  shipped.dynamics.basis.base_columns)
+    np.testing.assert_allclose(again.dynamics.parameters, shipped.dynamics.parameters,
+                               rtol=1e-6, atol=1e-9)
 
 
 def test_gravity_basis_of_the_simulated_hardware_is_the_urdfs(

@@ -39,6 +39,8 @@ MANIFEST = {
     'ident_friction': ('ident_friction', 11, IDENT, 10650),
     'ident_torque_constants': ('ident_torque_constants', 12, IDENT, 4688),
     'ident_gravity': ('ident_gravity', 13, IDENT, 27004),
+    'ident_dynamics': ('ident_dynamics', 14, IDENT, 6000),
+    'pick_and_place_free': ('pick_and_place_free', 15, IDENT, 6210),
 }
 
 
@@ -163,7 +165,8 @@ def test_identification_bags_reproduce_the_shipped_parameters(tmp_path: Path) ->
     code = cli.main(['identify', '--friction', str(BAGS / 'ident_friction'),
                      '--torque-constants', str(BAGS / 'ident_torque_constants'),
                      '--payloads', str(BAGS / 'ident_torque_constants_payloads.yaml'),
-                     '--gravity', str(BAGS / 'ident_gravity'), '-o', str(out)])
+                     '--gravity', str(BAGS / 'ident_gravity'),
+                     '--dynamics', str(BAGS / 'ident_dynamics'), '-o', str(out)])
     assert code == 0
     fresh = load_compensation(out)
     shipped = load_compensation(REPO / 'config' / 'identified' / 'xarm6_mock.yaml')
@@ -172,6 +175,9 @@ def test_identification_bags_reproduce_the_shipped_parameters(tmp_path: Path) ->
         np.testing.assert_allclose(getattr(fresh.friction, name),
                                    getattr(shipped.friction, name), rtol=1e-5)
     np.testing.assert_allclose(fresh.gravity_parameters, shipped.gravity_parameters,  # type: ignore[arg-type]
+                               rtol=1e-6, atol=1e-9)
+    assert fresh.dynamics is not None and shipped.dynamics is not None
+    np.testing.assert_allclose(fresh.dynamics.parameters, shipped.dynamics.parameters,
                                rtol=1e-6, atol=1e-9)
 
 
