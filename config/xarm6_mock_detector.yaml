@@ -41,7 +41,7 @@
     task_frame: base
     # Collision threshold sigma on ||tau_n|| [N·m]: the paper's rule, 1.2 x the largest norm
     # of the collision-free calibration run (the command in the header writes this line).
-    threshold: 1.95
+    threshold: 1.949
     # joint_states.effort holds motor currents [A]; torque = torque_constants x current.
     effort_unit: current
     # Motor torque constants seen at the joint [N·m/A]. NOMINAL: UFACTORY publishes no

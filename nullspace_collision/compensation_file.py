@@ -41,6 +41,7 @@ Format, version 2 (SI units; unknown keys are refused; version 1 is version 2 wi
       names: [...]                      # informative
       armature: [...]                   # informative: the equivalent model's [kg·m²]
       condition_number: 130.8           # informative
+      current_delay: 0.002              # the reported currents lag the positions by this [s]
       data: {...}                       # informative: bag, period, periods averaged
     statistics: {...}                   # optional, informative: standard errors, R², RMS
     provenance: {...}                   # optional, informative: command, inputs, version
@@ -101,7 +102,8 @@ _ROBOT_KEYS = ('urdf', 'kinematics_sha256', 'joint_names')
 _FRICTION_KEYS = ('s', 'alpha', 'viscous')
 _GRAVITY_KEYS = ('regressor', 'base_columns', 'dependent_columns', 'combination',
                  'parameters', 'names')
-_DYNAMICS_KEYS = (*_GRAVITY_KEYS, 'std_error', 'armature', 'condition_number', 'data')
+_DYNAMICS_KEYS = (*_GRAVITY_KEYS, 'std_error', 'armature', 'condition_number', 'current_delay',
+                  'data')
 
 
 def kinematics_fingerprint(model: RobotModel) -> str:
@@ -186,6 +188,8 @@ class DynamicsParameters:
         armature: the equivalent model's rotor inertias [kg·m²], (n,) (informative).
         condition_number: of the identification's regression (informative; NaN if unknown).
         data: what data the parameters came from (informative).
+        current_delay: how much later than the positions the currents are measured [s]
+            (the momentum observer aligns the motion with them; 0 if absent).
     """
 
     basis: DynamicBasis
@@ -195,6 +199,7 @@ class DynamicsParameters:
     armature: FloatArray | None = None
     condition_number: float = math.nan
     data: Mapping[str, Any] = field(default_factory=dict)
+    current_delay: float = 0.0
 
     def __post_init__(self) -> None:
         size = self.basis.size
@@ -424,7 +429,11 @@ def _dynamics(source: str, raw: Any, n: int) -> DynamicsParameters | None:
     data = section.get('data') or {}
     if not isinstance(data, Mapping):
         raise _fail(source, 'dynamics.data', data, 'a mapping')
-    return DynamicsParameters(basis, theta, std, names, armature, float(cond), dict(data))
+    delay = section.get('current_delay', 0.0)
+    if not is_number(delay) or not 0.0 <= float(delay) <= 1.0:
+        raise _fail(source, 'dynamics.current_delay', delay, 'a delay in [0, 1] s')
+    return DynamicsParameters(basis, theta, std, names, armature, float(cond), dict(data),
+                              float(delay))
 
 
 def _parse(data: Any, source: str) -> CompensationParameters:
@@ -613,6 +622,7 @@ def _dynamics_mapping(dyn: DynamicsParameters) -> dict[str, Any]:
     if dyn.armature is not None:
         out['armature'] = _floats(dyn.armature)
     out['condition_number'] = _plain(float(dyn.condition_number))
+    out['current_delay'] = float(dyn.current_delay)
     if dyn.data:
         out['data'] = _plain(dyn.data)
     return out

@@ -532,15 +532,16 @@ def build_observer(config: DetectorConfig, model: RobotModel) -> MomentumObserve
 
     Its inertia and Coriolis matrices are the identified dynamics when
     ``gravity_parameters`` holds them (``identify --dynamics``), else the URDF's (which lack
-    the motors' armature: the diagnostics say which, ``observer model``). A gap in the input
-    longer than ``stale_timeout`` restarts it.
+    the motors' armature: the diagnostics say which, ``observer model``), and it aligns the
+    motion with the currents by the delay identified with them. A gap in the input longer
+    than ``stale_timeout`` restarts it.
 
     Raises:
         ConfigError: the identified dynamics do not fit the model.
     """
     if config.dynamics != 'momentum_observer':
         return None
-    dynamic = model
+    dynamic, delay = model, 0.0
     if config.gravity_compensation == 'identified':
         from .compensation_file import load_compensation
 
@@ -550,7 +551,9 @@ def build_observer(config: DetectorConfig, model: RobotModel) -> MomentumObserve
                 dynamic = parameters.dynamic_model(model)
             except ConfigError as err:
                 raise ConfigError(f'gravity_parameters: {err}') from err
-    return MomentumObserver(dynamic, config.observer_gain, max_gap=config.stale_timeout)
+            delay = parameters.dynamics.current_delay
+    return MomentumObserver(dynamic, config.observer_gain, max_gap=config.stale_timeout,
+                            delay=delay)
 
 
 def config_fields() -> tuple[str, ...]:

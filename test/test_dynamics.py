@@ -130,3 +130,55 @@ def test_the_configuration_builds_the_observer() -> None:
     for bad in ({'observer_gain': 0.0}, {'observer_gain': -5.0}, {'dynamics': 'quick'}):
         with pytest.raises(NullspaceCollisionError, match=next(iter(bad))):
             DetectorConfig.from_mapping(bad)
+
+
+def test_aligning_with_the_currents_delay_removes_its_error() -> None:
+    """Aligning the motion by the drive's current delay removes its error from r.
+
+    The 2 ms delay leaves d * dtau/dt in r at speed (noise-free, true model); live steps
+    still equal batches with the alignment.
+    """
+    sim = Simulator('pick_and_place_free', noise=False)
+    run = sim.run(sim.cycle_samples / sim.rate_hz)
+    truth = sim.truth
+    assert truth.current_delay == pytest.approx(0.002)
+
+    def peak(delay: float) -> tuple[float, DetectionPipeline]:
+        pipeline = true_pipeline(sim, observer=True)
+        assert pipeline.observer is not None
+        pipeline.observer = MomentumObserver(truth.model, 50.0, delay=delay)
+        result = pipeline.process(run.q, run.dq, run.effort, run.stamp_ns)
+        return float(np.abs(result.tau_ext).max()), pipeline
+
+    unaligned, _ = peak(0.0)
+    aligned, _ = peak(truth.current_delay)
+    assert aligned < 0.4 * unaligned, (aligned, unaligned)
+    live = true_pipeline(sim, observer=True)
+    live.observer = MomentumObserver(truth.model, 50.0, delay=truth.current_delay)
+    steps = [live.step(run.q[k], run.dq[k], run.effort[k], int(run.stamp_ns[k]))
+             for k in range(200)]
+    batch = true_pipeline(sim, observer=True)
+    batch.observer = MomentumObserver(truth.model, 50.0, delay=truth.current_delay)
+    parts = [batch.process(run.q[:77], run.dq[:77], run.effort[:77], run.stamp_ns[:77]),
+             batch.process(run.q[77:200], run.dq[77:200], run.effort[77:200],
+                           run.stamp_ns[77:200])]
+    np.testing.assert_allclose([s.tau_ext for s in steps],
+                               np.concatenate([p.tau_ext for p in parts]), rtol=0, atol=1e-9)
+
+
+def test_identify_finds_the_currents_delay() -> None:
+    """The dynamic identification estimates the simulated drive's 2 ms delay to 0.2 ms."""
+    from nullspace_collision.compensation_file import load_compensation
+    from nullspace_collision.package_files import package_root
+
+    shipped = load_compensation(package_root() / 'config' / 'identified' / 'xarm6_mock.yaml')
+    assert shipped.dynamics is not None
+    truth = Simulator('ident_dynamics').truth
+    assert shipped.dynamics.current_delay == pytest.approx(truth.current_delay, abs=2e-4)
+    config = DetectorConfig.from_mapping({
+        'dynamics': 'momentum_observer', 'gravity_compensation': 'identified',
+        'gravity_parameters': str(package_root() / 'config' / 'identified' / 'xarm6_mock.yaml'),
+        'effort_unit': 'current'})
+    observer = build_pipeline(config).observer
+    assert observer is not None and observer.delay == shipped.dynamics.current_delay
+    assert 'identified dynamics' in observer.model.source

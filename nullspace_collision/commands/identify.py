@@ -362,7 +362,7 @@ def _with_dynamics(model: RobotModel, params: CompensationParameters, fit: Dynam
         basis=fit.basis, parameters=_readonly(fit.parameters),
         std_error=_readonly(fit.std_error), names=fit.basis.names(model),
         armature=_readonly(fit.armature), condition_number=fit.regression.condition_number,
-        data=dict(fit.data))
+        data=dict(fit.data), current_delay=fit.current_delay)
     changes: dict[str, Any] = {'dynamics': section}
     if fill_gravity:
         # The equivalent model's gravity is the identified one; its static base parameters
@@ -503,7 +503,8 @@ def _dynamics_report(fit: DynamicFit, check: DynamicValidation | None,
            if data.get('period_s') else 'not periodic: filtered')
     lines = [f'Step 4, dynamics: {fit.basis.size} base parameters + {2 * model.n} friction, '
              f'{reg.samples} joint samples ({how}); condition number '
-             f'{reg.condition_number:.1f}, R² {reg.r2:.5f}']
+             f'{reg.condition_number:.1f}, R² {reg.r2:.5f}; the currents lag the positions '
+             f'by {fit.current_delay * 1e3:.2f} ms']
     lines.append(f'  {"joint":<8} {"armature [kg·m²]":<20} {"S [A]":<18} '
                  f'{"b [N·m·s/rad]":<18} {"RMS [N·m]":>9}')
     size, n = fit.basis.size, model.n
@@ -549,6 +550,7 @@ def result_to_dict(result: IdentifyResult, model: RobotModel) -> dict[str, Any]:
                            'armature': finite_or_none(fit.armature),
                            'armature_std': finite_or_none(fit.armature_std),
                            'condition_number': float(fit.regression.condition_number),
+                           'current_delay_s': float(fit.current_delay),
                            'joint_rms_Nm': finite_or_none(fit.joint_rms), 'data': fit.data}
     if result.validation is not None:
         out['validation'] = result.validation.to_dict()

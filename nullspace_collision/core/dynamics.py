@@ -66,6 +66,8 @@ class ObserverState:
         power: ``w = tau_s + C^T q̇`` of the last sample [N·m] (n,), None before the first.
         stamp_ns: the last sample's stamp [ns], None before the first.
         restarts: how many times the observer started again (the first sample included).
+        position, velocity: the last sample's ``q`` [rad] and ``q̇`` [rad/s] as reported
+            (for the alignment with a delayed current), None before the first.
     """
 
     residual: FloatArray
@@ -73,6 +75,8 @@ class ObserverState:
     power: FloatArray | None = None
     stamp_ns: int | None = None
     restarts: int = 0
+    position: FloatArray | None = None
+    velocity: FloatArray | None = None
 
 
 class MomentumObserver:
@@ -85,16 +89,26 @@ class MomentumObserver:
         gain: observer gain ``K`` [1/s], a scalar or one per joint. Higher follows faster and
             lets more noise through.
         max_gap: a stamp step longer than this restarts the observer [s] (default: never).
+        delay: how much later than the positions the efforts are measured [s] (the drive's
+            current filter; ``identify --dynamics`` estimates it). The momentum balance then
+            takes the motion at ``t - delay``, interpolated between the sample and the one
+            before: the inertial torque the current carries is the one of that moment.
 
     Raises:
-        InvalidValue: a gain that is not positive and finite, or a bad ``max_gap``.
+        InvalidValue: a gain that is not positive and finite, a bad ``max_gap`` or
+            ``delay``.
     """
 
     def __init__(self, model: RobotModel, gain: float | ArrayLike = DEFAULT_OBSERVER_GAIN,
-                 *, max_gap: float = math.inf) -> None:
+                 *, max_gap: float = math.inf, delay: float = 0.0) -> None:
         self.model = model
         self.gain = gain
         self.max_gap = max_gap
+        if isinstance(delay, bool) or not (isinstance(delay, (int, float))
+                                           and 0.0 <= delay <= 1.0):
+            raise InvalidValue('current_delay', delay, 'a delay in [0, 1] s')
+        self.delay = float(delay)
+        self._delay_ns = round(self.delay * 1e9)
         self.state = ObserverState(np.zeros(model.n))
 
     @property
@@ -171,13 +185,31 @@ class MomentumObserver:
         out = np.empty_like(qs)
         if qs.shape[0] == 0:
             return out, state
-        momentum = np.einsum('kij,kj->ki', self.model.mass_matrix(qs), dqs)
-        coriolis_t = np.swapaxes(self.model.coriolis(qs, dqs), -1, -2)
-        power = tau + np.einsum('kij,kj->ki', coriolis_t, dqs)
+        qa, dqa = self._aligned(stamps, qs, dqs, state)
+        momentum = np.einsum('kij,kj->ki', self.model.mass_matrix(qa), dqa)
+        coriolis_t = np.swapaxes(self.model.coriolis(qa, dqa), -1, -2)
+        power = tau + np.einsum('kij,kj->ki', coriolis_t, dqa)
         for k in range(qs.shape[0]):
-            state = self._advance(state, int(stamps[k]), momentum[k], power[k])
+            state = self._advance(state, int(stamps[k]), momentum[k], power[k], qs[k], dqs[k])
             out[k] = state.residual
         return out, state
+
+
+    def _aligned(self, stamps: np.ndarray, q: FloatArray, dq: FloatArray,
+                 state: ObserverState) -> tuple[FloatArray, FloatArray]:
+        """Return the motion at ``t - delay`` (T, n) each: between each sample and the last."""
+        if self._delay_ns == 0:
+            return q, dq
+        last_q, last_dq, last_stamp = state.position, state.velocity, state.stamp_ns
+        if last_q is None or last_dq is None or last_stamp is None:  # nothing before
+            last_q, last_dq, last_stamp = q[0], dq[0], int(stamps[0])
+        prev_q = np.vstack([last_q[None], q[:-1]])
+        prev_dq = np.vstack([last_dq[None], dq[:-1]])
+        prev_stamp = np.concatenate([[last_stamp], stamps[:-1]])
+        step = stamps - prev_stamp
+        valid = (step > 0) & (step <= self.max_gap_ns)
+        frac = np.where(valid, np.minimum(self._delay_ns / np.maximum(step, 1), 1.0), 0.0)
+        return q - frac[:, None] * (q - prev_q), dq - frac[:, None] * (dq - prev_dq)
 
     def advance(self, stamp_ns: int, q: ArrayLike, dq: ArrayLike, tau_s: ArrayLike,
                 state: ObserverState) -> ObserverState:
@@ -194,26 +226,30 @@ class MomentumObserver:
         # this one made symmetric, which pinocchio's binding already returns): 60 µs less a
         # step, measured with bench/compute.py.
         model, data = self.model.model, self.model.data
-        momentum = pin.crba(model, data, qv) @ dqv
-        power = tau + pin.computeCoriolisMatrix(model, data, qv, dqv).T @ dqv
-        return self._advance(state, int(stamp_ns), momentum, power)
+        qa, dqa = qv, dqv
+        if self._delay_ns:
+            qa, dqa = (a[0] for a in self._aligned(np.array([int(stamp_ns)], dtype=np.int64),
+                                                   qv[None], dqv[None], state))
+        momentum = pin.crba(model, data, qa) @ dqa
+        power = tau + pin.computeCoriolisMatrix(model, data, qa, dqa).T @ dqa
+        return self._advance(state, int(stamp_ns), momentum, power, qv, dqv)
 
     def _advance(self, state: ObserverState, stamp: int, momentum: FloatArray,
-                 power: FloatArray) -> ObserverState:
+                 power: FloatArray, q: FloatArray, dq: FloatArray) -> ObserverState:
         """The recursion, once: the one place both :meth:`run` and :meth:`advance` use."""
         last, p_prev, w_prev = state.stamp_ns, state.momentum, state.power
         step_ns = None if last is None or p_prev is None or w_prev is None else stamp - last
-        if step_ns is None or step_ns <= 0 or step_ns > self.max_gap_ns or \
-                p_prev is None or w_prev is None:
+        if step_ns is None or not 0 < step_ns <= self.max_gap_ns or p_prev is None or \
+                w_prev is None:
             return ObserverState(np.zeros(self.model.n), momentum, power, stamp,
-                                 state.restarts + 1)
+                                 state.restarts + 1, q, dq)
         dt = step_ns * 1e-9
         if step_ns != self._decay_ns:  # the same period sample after sample: computed once
             self._decay_ns, self._decay = step_ns, np.exp(-self._gain * dt)
         decay = self._decay
         drive = 0.5 * dt * (power + w_prev) - (momentum - p_prev)
         r = decay * state.residual + (1.0 - decay) / dt * drive
-        return ObserverState(r, momentum, power, stamp, state.restarts)
+        return ObserverState(r, momentum, power, stamp, state.restarts, q, dq)
 
     def step(self, stamp_ns: int, q: ArrayLike, dq: ArrayLike, tau_s: ArrayLike) -> FloatArray:
         """Advance by one sample and return the residual ``r`` [N·m] (n,).

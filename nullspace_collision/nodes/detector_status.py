@@ -137,6 +137,7 @@ class DetectorDiagnostics:
             stat.add('observer_gain [1/s]', f'{cfg.observer_gain:g}')
             stat.add('observer restarts', str(observer.state.restarts))
             stat.add('observer model', observer.model.source)
+            stat.add('current delay [ms]', f'{observer.delay * 1e3:.2f}')
 
     def input_rate(self, stat: TaskStatus) -> None:
         """WARN while the input rate is below ``min_rate``."""

@@ -40,13 +40,24 @@ from .signals import (
 from .signals import detect_period as find_period
 
 __all__ = [
+    'DELAY_STEP',
+    'MAX_DELAY',
+    'VALIDATION_BANDWIDTH',
     'DynamicFit',
     'DynamicValidation',
     'Excitation',
+    'best_delay',
     'excitation',
     'identify_dynamics',
     'validate_dynamics',
 ]
+
+#: The largest delay of the reported currents behind the positions looked for [s].
+MAX_DELAY = 0.02
+#: The grid step of that search [s] (refined by a parabola through the best three).
+DELAY_STEP = 0.0005
+#: Highest harmonic kept in the derivatives of a periodic held-out recording [Hz].
+VALIDATION_BANDWIDTH = 20.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +70,7 @@ class Excitation:
         period: the period [s] the recording was averaged over, or None (not periodic).
         periods: number of whole periods averaged (0 when not periodic).
         method: ``'period-averaged'`` or ``'filtered'``.
+        dt: the time between two rows [s].
     """
 
     q: FloatArray
@@ -68,6 +80,24 @@ class Excitation:
     period: float | None
     periods: int
     method: str
+    dt: float = math.nan
+
+    def tau_later(self, delay: float) -> FloatArray:
+        """Return the torque ``delay`` seconds later than each row: ``tau(t + delay)``.
+
+        A periodic recording is shifted exactly (a phase shift of its harmonics); a filtered
+        one is interpolated linearly (the last rows hold the last value).
+        """
+        if delay == 0.0:
+            return self.tau
+        if self.period is not None:
+            rows = self.tau.shape[0]
+            freq = np.fft.rfftfreq(rows, self.period / rows)
+            spectrum = np.fft.rfft(self.tau, axis=0) * np.exp(2j * np.pi * freq * delay)[:, None]
+            return np.asarray(np.fft.irfft(spectrum, n=rows, axis=0), dtype=float)
+        index = np.arange(self.tau.shape[0], dtype=float)
+        shifted = np.minimum(index + delay / self.dt, index[-1])
+        return np.stack([np.interp(shifted, index, col) for col in self.tau.T], axis=1)
 
     def to_dict(self) -> dict[str, Any]:
         """Return how the data was prepared, JSON-ready."""
@@ -104,7 +134,7 @@ def excitation(t: ArrayLike, q: ArrayLike, dq: ArrayLike, current: ArrayLike,
     if period is None:
         v = centred_mean(times, va, window)
         return Excitation(qa, v, smoothed_derivative(times, v, window), centred_mean(
-            times, tau, window), None, 0, 'filtered')
+            times, tau, window), None, 0, 'filtered', float(np.median(np.diff(times))))
     if not (math.isfinite(period) and period > 0.0):
         raise InvalidValue('period', period, 'a positive period [s]')
     span = times[stop] - times[start]
@@ -120,7 +150,7 @@ def excitation(t: ArrayLike, q: ArrayLike, dq: ArrayLike, current: ArrayLike,
                                       samples)
     dq_mean, ddq_mean = spectral_derivatives(q_mean, period, bandwidth)
     return Excitation(q_mean, dq_mean, ddq_mean, tau_mean, float(period), periods,
-                      'period-averaged')
+                      'period-averaged', float(period) / samples)
 
 
 @dataclass(frozen=True)
@@ -137,6 +167,8 @@ class DynamicFit:
         noise_std: the residual standard deviations the rows were weighted by [N·m], (n,).
         data: how the data was prepared (:meth:`Excitation.to_dict`) and where it came from.
         notes: remarks about the fit.
+        current_delay: how much later than the positions the currents were measured [s]
+            (the fit's best shift, :func:`best_delay`; 0 when not estimated).
     """
 
     basis: DynamicBasis
@@ -148,6 +180,7 @@ class DynamicFit:
     noise_std: FloatArray
     data: dict[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    current_delay: float = 0.0
 
     @property
     def parameters(self) -> FloatArray:
@@ -177,8 +210,39 @@ class DynamicFit:
             'r2': float(reg.r2),
             'joint_rms_Nm': finite_or_none(self.joint_rms),
             'samples': reg.samples,
+            'current_delay_s': float(self.current_delay),
             **self.data,
         }
+
+
+def best_delay(data: Excitation, design: FloatArray, offset: FloatArray,
+               max_delay: float = MAX_DELAY, step: float = DELAY_STEP) -> float:
+    """Return the delay of the currents behind the positions that explains the data best [s].
+
+    Drives filter the current they report, so it lags the reported positions (a few
+    milliseconds): at speed the inertial torque then differs from the current by the delay
+    times its rate of change, which no inertial parameter can absorb. The delay is the shift
+    ``d`` in ``[0, max_delay]`` (a grid of ``step``, then a parabola through the best three)
+    whose shifted torque ``tau(t + d)`` the regression fits with the smallest weighted
+    residual; the design does not depend on ``d``, so each candidate costs one projection.
+    """
+    size, n, p = design.shape
+    first = data.tau - offset
+    coef, *_ = np.linalg.lstsq(design.reshape(-1, p), first.reshape(-1), rcond=None)
+    sigma = np.maximum(np.sqrt(np.mean((first - design @ coef) ** 2, axis=0)), 1e-9)
+    basis, _ = np.linalg.qr((design / sigma[None, :, None]).reshape(-1, p))
+    delays = np.arange(0.0, max_delay + 0.5 * step, step)
+    cost = np.empty(delays.size)
+    for i, delay in enumerate(delays):
+        target = ((data.tau_later(float(delay)) - offset) / sigma).reshape(-1)
+        cost[i] = float(target @ target - np.sum((basis.T @ target) ** 2))
+    k = int(np.argmin(cost))
+    if 0 < k < delays.size - 1:
+        left, mid, right = cost[k - 1:k + 2]
+        curve = left - 2.0 * mid + right
+        if curve > 0.0:
+            return float(delays[k] + 0.5 * step * (left - right) / curve)
+    return float(delays[k])
 
 
 def _check_motion(model: RobotModel, data: Excitation, min_speed: float,
@@ -276,6 +340,7 @@ def identify_dynamics(
     max_condition: float = MAX_CONDITION,
     max_relative_error: float = 0.5,
     torque_floor: float = 0.05,
+    max_delay: float = MAX_DELAY,
 ) -> DynamicFit:
     r"""Identify the base inertial parameters, armatures and friction from one recording.
 
@@ -299,6 +364,8 @@ def identify_dynamics(
         max_condition: largest condition number of the (column-scaled) regression.
         max_relative_error: largest standard error of a parameter relative to its value.
         torque_floor: parameters whose torque is below this are not checked [N·m].
+        max_delay: the largest delay of the currents behind the positions looked for
+            (:func:`best_delay`) [s]; 0 assumes none.
 
     Returns:
         A :class:`DynamicFit`.
@@ -316,7 +383,8 @@ def identify_dynamics(
     b = DynamicBasis.from_model(model) if basis is None else basis
     y_b, offset = b.regressor_and_offset(model, data.q, data.dq, data.ddq)
     design = np.concatenate([y_b, friction_regressor(data.dq, k, friction.alpha)], axis=2)
-    target = data.tau - offset
+    delay = best_delay(data, design, offset, max_delay) if max_delay > 0.0 else 0.0
+    target = data.tau_later(delay) - offset
     names = (*b.names(model), *(f'{j}.S' for j in model.joint_names),
              *(f'{j}.viscous' for j in model.joint_names))
     coef, cov, cond, sigma = _weighted_fit(design, target, iterations)
@@ -336,7 +404,7 @@ def identify_dynamics(
     arm_std = np.where(is_base, std[np.minimum(arm_rows, b.size - 1)], math.nan)
     return DynamicFit(basis=b, regression=reg, friction=fric, armature=np.array(pi[10 * n:]),
                       armature_std=arm_std, joint_rms=np.sqrt(np.mean(resid ** 2, axis=0)),
-                      noise_std=sigma, data=data.to_dict(), notes=notes)
+                      noise_std=sigma, data=data.to_dict(), notes=notes, current_delay=delay)
 
 
 def _friction(model: RobotModel, values: FloatArray, std: FloatArray,
@@ -394,14 +462,15 @@ def validate_dynamics(
     *,
     period: float | None = None,
     detect_period: bool = True,
-    bandwidth: float | None = 10.0,
+    bandwidth: float | None = VALIDATION_BANDWIDTH,
     window: float = 0.05,
 ) -> DynamicValidation:
     """Return the torque RMS per joint on a held-out recording, identified and nominal.
 
     The held-out data is prepared as for the fit (period-averaged when periodic). The
     identified torque is the equivalent model's inverse dynamics plus the identified
-    friction; the nominal one the URDF's plus ``nominal_friction`` (if any).
+    friction, compared with the currents shifted by the identified delay; the nominal one
+    the URDF's plus ``nominal_friction`` (if any), with the currents as they are.
 
     Args:
         fit: the identification.
@@ -414,7 +483,11 @@ def validate_dynamics(
         nominal_friction: the friction the nominal model is compared with, or None.
         period: the recording's period [s]; None to detect it.
         detect_period: look for a period when none is given.
-        bandwidth: highest harmonic in the derivatives of a periodic motion [Hz].
+        bandwidth: highest harmonic in the derivatives of a periodic motion [Hz]; higher
+            than the fit's (:data:`VALIDATION_BANDWIDTH`), for held-out motions are often
+            point-to-point moves whose acceleration ramps carry harmonics the excitation has
+            not (cut at 10 Hz, the accelerations of pick_and_place's 50 ms ramps err by
+            0.3 N·m of joint 2 torque for the true model too).
         window: zero-phase smoothing window of a non-periodic recording [s].
     """
     k = np.asarray(torque_constants, dtype=float).reshape(model.n)
@@ -428,7 +501,10 @@ def validate_dynamics(
         g = nominal_friction
         nominal = nominal + sigmoid_friction(data.dq, k, g.s, g.alpha, g.viscous)
 
-    def rms(pred: FloatArray) -> FloatArray:
-        return np.asarray(np.sqrt(np.mean((data.tau - pred) ** 2, axis=0)))
+    def rms(measured: FloatArray, pred: FloatArray) -> FloatArray:
+        return np.asarray(np.sqrt(np.mean((measured - pred) ** 2, axis=0)))
 
-    return DynamicValidation(model.joint_names, rms(identified), rms(nominal), data.to_dict())
+    # the identified model knows the currents' delay: it predicts the torque they measure
+    return DynamicValidation(model.joint_names, rms(data.tau_later(fit.current_delay),
+                                                    identified),
+                             rms(data.tau, nominal), data.to_dict())
