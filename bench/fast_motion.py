@@ -18,7 +18,7 @@ largest value over the collision-free calibration runs (seed 0) of all five moti
 U cycle at 10, 100, 250 and 500 mm/s with the 42 N tool press (its link-6 press left out) and
 ``pick_and_place`` with its tool press. Samples within 5 observer time constants after a
 contact are not collision-free (the residual forgets a contact with that lag). Evaluated on
-seeds 1-3: the U cycles with the paper's 45.5 N link-6 press (detections, and false alarms
+seeds 1-5: the U cycles with the paper's 45.5 N link-6 press (detections, and false alarms
 of the tool press), and 20 N steps of 0.2 s on link 6 and links 3-5 during the fast moves of
 ``pick_and_place`` (detection rate and delay). Writes ``bench/results/fast_motion.json`` and
 ``docs/img/fast_motion.png``.
@@ -75,7 +75,7 @@ LABELS = {'static': 'ours, static (paper)', 'dynamic': 'ours, momentum observer'
 #: Steps during the fast moves of pick_and_place: force [N], duration [s], spacing [s].
 STEP_FORCE = 20.0
 STEP_DURATION = 0.2
-STEP_SPACING = 1.5
+STEP_SPACING = 1.0
 #: A step starts where the joint speed is at least this fraction of the cycle's peak.
 FAST_FRACTION = 0.6
 STEP_LOCATIONS = ('link6_x', 'link5_x', 'link4_x', 'link3_x')
@@ -85,7 +85,7 @@ STEP_LOCATIONS = ('link6_x', 'link5_x', 'link4_x', 'link3_x')
 class Plan:
     """What to run (the full sweep, or a smoke run with ``--quick``)."""
 
-    seeds: tuple[int, ...] = (1, 2, 3)
+    seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
     calibration_seed: int = 0
     motions: tuple[str, ...] = tuple(m[1] for m in MOTIONS)
     locations: tuple[str, ...] = STEP_LOCATIONS
@@ -256,7 +256,8 @@ def run_sweep(plan: Plan) -> dict[str, Any]:
             f'{m} {v["detected"]}/{v["events"]}, FA {v["free_flagged"]}'
             for m, v in cases[case.name]['methods'].items()))
     if 'pick_and_place' in plan.motions:
-        probe = Simulator('pick_and_place', seed=plan.seeds[0], noise=False).run()
+        moves = Simulator('pick_and_place', seed=plan.seeds[0], noise=False)
+        probe = moves.run(moves.cycle_samples / moves.rate_hz)  # one cycle
         times = fast_times(probe, plan.steps_per_cycle)
         for location in plan.locations:
             case = Case(f'pick and place, {STEP_FORCE:g} N step {location}', 'fast', 'steps',
@@ -326,6 +327,8 @@ def plot(result: dict[str, Any], path: Path) -> Path:
     ax.grid(True, lw=0.4, alpha=0.6, which='both')
     ax.legend(fontsize=8, loc='upper left')
     ax.set_title('What the inertial torque does to each method (simulated xArm 6)')
+    ax.text(0.02, 0.05, 'per-joint methods: their peak at every speed is the 42 N tool press',
+            transform=ax.transAxes, fontsize=8, color='0.3')
     fig.tight_layout()
     return save_figure(fig, path)
 
