@@ -68,8 +68,10 @@ def identified(arm: str, root: Path) -> tuple[RobotModel, RobotModel, float, Sim
 
 
 def held_out(arm: str, collision: bool) -> tuple[Simulator, SimRun]:
-    """Return fast joint moves (1.5 rad/s, 6 rad/s², jerk-limited) on ``arm``, with a 30 N
-    step on one link at 2.5 s when ``collision``."""
+    """Return fast joint moves (1.5 rad/s, 6 rad/s², jerk-limited) on ``arm``.
+
+    With ``collision``, a 30 N step on one link at 2.5 s.
+    """
     *_, link, postures = ARMS[arm]
     data = {'description': f'fast moves of the {arm}', 'rate_hz': 100, 'cycles': 2,
             'truth': truth_keys(arm),
@@ -99,8 +101,11 @@ def pipeline(sim: Simulator, model: RobotModel, dynamic: RobotModel | None,
 @pytest.mark.parametrize('arm', sorted(ARMS))
 def test_the_detector_with_identified_dynamics_works_on_another_arm(
         arm: str, tmp_path_factory: pytest.TempPathFactory) -> None:
-    """Identified on its excitation, the observer removes the inertial torque of fast moves
-    that the static detector keeps, and a 30 N link step is flagged at once."""
+    """Identified on its excitation, the observer removes the inertial torque of fast moves.
+
+    The static detector keeps that torque; with the observer a 30 N link step is flagged
+    at once.
+    """
     model, dynamic, delay, _ = identified(arm, tmp_path_factory.mktemp(arm))
     assert 0.001 < delay < 0.003  # the simulated drive's 2 ms
     sim, run = held_out(arm, collision=False)
