@@ -31,16 +31,15 @@ SLSQP (scipy) from a seeded random start; the limits are linear in the coefficie
 workspace is not.
 
 The result is written in the trajectory file format ``nullspace_collision-trajectory-v1``
-(:func:`write_trajectory`, :func:`read_trajectory`): a CSV with ``# key: value`` comments,
+(:mod:`nullspace_collision.trajectory_file`): a CSV with ``# key: value`` comments,
 a header ``t,q.<joint>...,dq.<joint>...,ddq.<joint>...`` and one row per sample of one period.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 import math
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -51,6 +50,9 @@ from .core.identification.dynamic_model import DynamicBasis, friction_regressor
 from .core.identification.dynamic_model import dynamic_regressor as inertial_regressor
 from .core.model import RobotModel
 from .exceptions import ConfigError, DimensionMismatch, InvalidValue
+from .trajectory_file import FORMAT as TRAJECTORY_FORMAT
+from .trajectory_file import Trajectory, write_trajectory
+from .trajectory_file import load_trajectory as read_trajectory
 from .values import check_number
 
 __all__ = [
@@ -58,22 +60,20 @@ __all__ = [
     'DEFAULT_MAX_ACCELERATION',
     'DEFAULT_POSITION_MARGIN',
     'DEFAULT_SPEED_FACTOR',
-    'TRAJECTORY_FORMAT',
+    'TRAJECTORY_FORMAT',  # re-exported from trajectory_file
     'Excitation',
     'ExcitationSettings',
     'FourierSeries',
     'Margins',
-    'Trajectory',
+    'Trajectory',  # re-exported from trajectory_file
     'base_columns',
     'condition_number',
     'design_excitation',
     'dynamic_regressor',
-    'read_trajectory',
-    'write_trajectory',
+    'read_trajectory',  # re-exported from trajectory_file (load_trajectory)
+    'write_trajectory',  # re-exported from trajectory_file
 ]
 
-#: The ``format:`` value of a trajectory file.
-TRAJECTORY_FORMAT = 'nullspace_collision-trajectory-v1'
 
 #: Steepness of the friction sigmoid in the regressor [s/rad] (the plateau is reached at a few
 #: hundredths of a rad/s; the identified value does not change the design much).
@@ -431,29 +431,6 @@ class Margins:
 
 
 @dataclass(frozen=True)
-class Trajectory:
-    """One period of a sampled trajectory (the contents of a trajectory file).
-
-    Attributes:
-        joint_names: the joints, in the order of the columns.
-        rate_hz: sample rate [Hz]; sample k is at ``t = k / rate_hz``.
-        period: the period [s] (a whole number of samples).
-        t: times [s], (N,).
-        q, dq, ddq: positions [rad], velocities [rad/s], accelerations [rad/s^2], (N, n).
-        comments: the file's ``# key: value`` comments other than the required keys.
-    """
-
-    joint_names: tuple[str, ...]
-    rate_hz: float
-    period: float
-    t: FloatArray
-    q: FloatArray
-    dq: FloatArray
-    ddq: FloatArray
-    comments: Mapping[str, str]
-
-
-@dataclass(frozen=True)
 class Excitation:
     """An optimised excitation trajectory and what it achieves.
 
@@ -687,105 +664,3 @@ def _sampled(model: RobotModel, series: FourierSeries, rate_hz: float, columns: 
     for array in (t, q, dq, ddq):
         array.setflags(write=False)
     return Trajectory(model.joint_names, float(rate_hz), series.period, t, q, dq, ddq, {}), cond
-
-
-# -- the file format -------------------------------------------------------------------------
-_REQUIRED = ('format', 'joints', 'rate_hz', 'period')
-
-
-def _header(joint_names: Sequence[str]) -> str:
-    return ','.join(['t', *(f'{kind}.{name}' for kind in ('q', 'dq', 'ddq')
-                            for name in joint_names)])
-
-
-def write_trajectory(path: str | Path, trajectory: Trajectory,
-                     comments: Mapping[str, object] | None = None) -> Path:
-    """Write ``trajectory`` as a ``nullspace_collision-trajectory-v1`` CSV file.
-
-    Args:
-        path: the file (its folder is created).
-        trajectory: one period of samples.
-        comments: extra ``# key: value`` lines after the required ones (one line each).
-
-    Returns:
-        The written path.
-
-    Raises:
-        InvalidValue: a comment key or value spans lines or repeats a required key.
-    """
-    lines = [f'# format: {TRAJECTORY_FORMAT}',
-             f'# joints: {" ".join(trajectory.joint_names)}',
-             f'# rate_hz: {float(trajectory.rate_hz)!r}',
-             f'# period: {float(trajectory.period)!r}']
-    for key, value in {**trajectory.comments, **(comments or {})}.items():
-        text = str(value)
-        if key in _REQUIRED or not key or ':' in key or any(ch in key + text for ch in '\r\n'):
-            raise InvalidValue('comments', repr(key), 'a free one-line key: value pair')
-        lines.append(f'# {key}: {text}')
-    lines.append(_header(trajectory.joint_names))
-    data = np.column_stack([trajectory.t, trajectory.q, trajectory.dq, trajectory.ddq])
-    lines += [','.join(repr(float(v)) for v in row) for row in data]
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    return out
-
-
-def _comment_block(path: Path, lines: list[str]) -> tuple[dict[str, str], int]:
-    """Return the ``# key: value`` pairs at the top of ``lines`` and the header's index."""
-    found: dict[str, str] = {}
-    row = 0
-    while row < len(lines) and lines[row].startswith('#'):
-        key, sep, value = lines[row][2:].partition(': ')
-        if not lines[row].startswith('# ') or not sep or not key:
-            raise ConfigError(f'{path}:{row + 1}: expected a "# key: value" comment, got '
-                              f'{lines[row]!r}')
-        found[key] = value
-        row += 1
-    missing = [key for key in _REQUIRED if key not in found]
-    if missing:
-        raise ConfigError(f'{path}: missing the comment key(s) {", ".join(missing)} '
-                          f'(format {TRAJECTORY_FORMAT})')
-    if found['format'] != TRAJECTORY_FORMAT:
-        raise ConfigError(f'{path}: format {found["format"]!r}, expected {TRAJECTORY_FORMAT!r}')
-    return found, row
-
-
-def read_trajectory(path: str | Path) -> Trajectory:
-    """Read a ``nullspace_collision-trajectory-v1`` file (see :func:`write_trajectory`).
-
-    Raises:
-        ConfigError: the file does not follow the format (says the line and what is wrong).
-        OSError: it cannot be read.
-    """
-    file = Path(path)
-    lines = file.read_text(encoding='utf-8').splitlines()
-    found, row = _comment_block(file, lines)
-    names = tuple(found['joints'].split())
-    try:
-        rate, period = float(found['rate_hz']), float(found['period'])
-    except ValueError as err:
-        raise ConfigError(f'{file}: rate_hz {found["rate_hz"]!r} and period '
-                          f'{found["period"]!r} must be numbers') from err
-    if not names or not (rate > 0 and period > 0 and math.isfinite(rate * period)):
-        raise ConfigError(f'{file}: expected joint names and a positive rate_hz and period')
-    if row >= len(lines) or lines[row] != _header(names):
-        got = lines[row] if row < len(lines) else '(end of file)'
-        raise ConfigError(f'{file}:{row + 1}: header {got!r}, expected {_header(names)!r}')
-    count = round(period * rate)
-    body = lines[row + 1:]
-    if len(body) != count:
-        raise ConfigError(f'{file}: {len(body)} samples, expected round(period x rate_hz) = '
-                          f'{count}')
-    try:
-        data = np.array([[float(v) for v in line.split(',')] for line in body], dtype=float)
-    except ValueError as err:
-        raise ConfigError(f'{file}: a sample is not a list of numbers ({err})') from err
-    n = len(names)
-    if data.shape != (count, 1 + 3 * n) or not np.all(np.isfinite(data)):
-        raise ConfigError(f'{file}: expected {count} rows of {1 + 3 * n} finite numbers')
-    if np.abs(data[:, 0] - np.arange(count) / rate).max() > 1e-9:
-        raise ConfigError(f'{file}: the times are not k / rate_hz')
-    comments = {k: v for k, v in found.items() if k not in _REQUIRED}
-    q, dq, ddq = (np.ascontiguousarray(data[:, 1 + k * n:1 + (k + 1) * n]) for k in range(3))
-    return Trajectory(names, rate, period, data[:, 0].copy(), q, dq, ddq, comments)

@@ -362,7 +362,8 @@ def test_shipped_trajectories_follow_the_format_and_the_limits(rate: int) -> Non
     traj = read_trajectory(path)
     assert traj.rate_hz == rate and traj.period == 10.0 and traj.t.size == 10 * rate
     assert traj.comments['command'] == (f'nullspace-collision excitation -o '
-                                        f'config/excitation/xarm6_{rate}hz.csv --rate {rate}')
+                                        f'config/excitation/xarm6_{rate}hz.csv --rate {rate} '
+                                        f'--tcp-offset 0,0,0.07')
     assert np.array_equal(traj.q[0], START6) and not np.any(traj.dq[0]) and not np.any(
         traj.ddq[0])
     settings = ExcitationSettings(start=START6, box=BOX6, min_height=0.1)

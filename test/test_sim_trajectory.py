@@ -149,7 +149,7 @@ def _set(row: int, column: int, value: str):
     ({'rows': _bad_rows(_set(9, 0, '0.1'))}, 'row 9 (line 16), column t', 'monotone'),
     ({'rows': _bad_rows(_set(9, 0, '0.1805'))}, 'row 9 (line 16), column t', 'k / rate_hz'),
     ({'rows': _bad_rows(lambda r: r[4].pop())}, 'row 4 (line 11)', '19 columns'),
-    ({'rows': _bad_rows(lambda r: r.pop())}, 'rows', '200 sample rows'),
+    ({'rows': _bad_rows(lambda r: r.pop())}, 'rows', '200 samples'),
     ({'rows': _bad_rows(_set(0, 8, '0.01'))}, 'row 0 (line 7), column dq.joint2', 'at rest'),
     ({'rows': _bad_rows(_set(0, 17, '-0.2'))}, 'row 0 (line 7), column ddq.joint5', 'at rest'),
     ({'rows': _bad_rows(_set(50, 3, '-5.0'))}, 'row 50 (line 57), column q.joint3',
