@@ -92,7 +92,7 @@ def test_progress_goes_to_stderr(capsys: pytest.CaptureFixture[str]) -> None:
                      '--progress']) == 0
     captured = capsys.readouterr()
     assert 'processing' in captured.err and 'reading' in captured.err
-    assert json.loads(captured.out)['samples'] == 1952
+    assert json.loads(captured.out)['samples'] == 2152
 
 
 def test_a_bag_without_truth_topics(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

@@ -28,8 +28,11 @@ KEYS = {
     'last norm [N·m]', 'threshold [N·m]', 'effective threshold [N·m]', 'gain', 'gain_limit',
     'degraded', 'processing p50 [us]', 'processing p99 [us]', 'stale_timeout [s]',
     'fail_safe', 'fail-safe collisions sent', 'debounce_samples', 'latch', 'task_directions',
-    'task_frame', 'effort_unit', 'plausible |effort| max', 'last error',
+    'task_frame', 'effort_unit', 'plausible |effort| max', 'last error', 'dynamics',
 }
+#: ... and with dynamics momentum_observer also these.
+OBSERVER_KEYS = {'observer_gain [1/s]', 'observer restarts', 'observer model',
+                 'current delay [ms]'}
 
 
 @pytest.fixture(scope='module')
@@ -55,11 +58,21 @@ def good(node: DetectorNode, stamp_ns: int) -> object:
     return arm_message(ARM, Q0, np.zeros(6), node.pipeline.model.gravity(Q0), stamp_ns)
 
 
-def test_the_keys_are_the_contract(node: DetectorNode) -> None:
-    """The status carries exactly the 34 keys of the node's diagnostics."""
+def test_the_keys_are_the_contract(node: DetectorNode, context: Context) -> None:
+    """The status carries exactly the 35 keys of the node's diagnostics (39 with dynamics)."""
     status = node.diagnostic_status()
     assert set(values(status)) == KEYS and len(status.values) == len(KEYS)
     assert status.name.endswith('detector_status: collision detection')
+    config = DetectorConfig.from_mapping({'stale_timeout': 60.0,
+                                          'dynamics': 'momentum_observer'})
+    dynamic = DetectorNode(config, build_pipeline(config), context=context,
+                           node_name='detector_status_dynamic')
+    try:
+        shown = values(dynamic.diagnostic_status())
+    finally:
+        dynamic.destroy_node()
+    assert set(shown) == KEYS | OBSERVER_KEYS
+    assert shown['dynamics'] == 'momentum_observer' and shown['current delay [ms]'] == '0.00'
 
 
 def test_levels_follow_the_input(node: DetectorNode) -> None:
