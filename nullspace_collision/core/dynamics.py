@@ -227,9 +227,12 @@ class MomentumObserver:
         # step, measured with bench/compute.py.
         model, data = self.model.model, self.model.data
         qa, dqa = qv, dqv
-        if self._delay_ns:
-            qa, dqa = (a[0] for a in self._aligned(np.array([int(stamp_ns)], dtype=np.int64),
-                                                   qv[None], dqv[None], state))
+        last_q, last_dq, last = state.position, state.velocity, state.stamp_ns
+        if self._delay_ns and last_q is not None and last_dq is not None and last is not None:
+            step = int(stamp_ns) - last  # as in _aligned, without its batch arrays
+            if 0 < step <= self.max_gap_ns:
+                frac = min(self._delay_ns / step, 1.0)
+                qa, dqa = qv - frac * (qv - last_q), dqv - frac * (dqv - last_dq)
         momentum = pin.crba(model, data, qa) @ dqa
         power = tau + pin.computeCoriolisMatrix(model, data, qa, dqa).T @ dqa
         return self._advance(state, int(stamp_ns), momentum, power, qv, dqv)
