@@ -30,7 +30,7 @@ import pinocchio as pin
 
 from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
-from .basis import GravityBasis, ParameterBasis
+from .basis import GravityBasis, ParameterBasis, _vector
 from .kinematics import Kinematics, unsupported_joints
 from .model import VECTORISED_MIN_BATCH_GRAVITY, RobotModel
 
@@ -48,17 +48,6 @@ __all__ = [
 IntArray = NDArray[np.intp]
 EffortUnit = Literal['current', 'torque']
 GravityChoice = Literal['urdf', 'identified', 'none']
-
-def _vector(name: str, value: ArrayLike, n: int, *, nonzero: bool = False) -> FloatArray:
-    arr = np.array(value, dtype=float).reshape(-1)
-    if arr.shape != (n,):
-        raise DimensionMismatch(name, f'({n},)', arr.shape)
-    if not np.all(np.isfinite(arr)):
-        raise InvalidValue(name, arr.tolist(), 'finite numbers')
-    if nonzero and np.any(arr == 0.0):
-        raise InvalidValue(name, arr.tolist(), 'non-zero numbers')
-    arr.setflags(write=False)
-    return arr
 
 
 def sigmoid_friction(
