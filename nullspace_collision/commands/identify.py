@@ -276,28 +276,18 @@ def identify(
     """
     recordings = {'friction': friction, 'torque_constants': torque_constants,
                   'gravity': gravity, 'dynamics': dynamics}
-    if all(rec is None for rec in recordings.values()):
-        raise ConfigError('identify: nothing to do; give --friction, --torque-constants, '
-                          '--gravity and/or --dynamics recordings')
-    if validation is not None and dynamics is None:
-        raise ConfigError('--validate: needs --dynamics (it checks the dynamic fit)')
+    notes = _check_recordings(recordings, validation)
     basis = GravityBasis.from_model(model)
-    notes = [f'{rec.name}: no velocities in the bag; differentiated the positions (centred, '
-             f'{VELOCITY_WINDOW * 1e3:.0f} ms window)' for rec in recordings.values()
-             if rec is not None and rec.velocity_source == 'differentiated']
     # 1. friction (current units; needs nothing else)
-    fric_fit = None
-    if friction is not None:
-        fric_fit = identify_friction(
-            model, friction.t, friction.q, friction.dq, friction.effort,
-            torque_constants=prior.torque_constants, basis=basis,
-            offset=offset)  # type: ignore[arg-type]
+    fric_fit = None if friction is None else identify_friction(
+        model, friction.t, friction.q, friction.dq, friction.effort,
+        torque_constants=prior.torque_constants, basis=basis,
+        offset=offset)  # type: ignore[arg-type]
     # 2. torque constants (payload differences; need nothing else)
     k_fit = _torque_constant_step(model, torque_constants, payloads, prior, keep)
     constants = np.array(prior.torque_constants if k_fit is None else k_fit.torque_constants,
                          dtype=float)
-    if k_fit is not None:
-        notes.extend(k_fit.notes)
+    notes.extend(() if k_fit is None else k_fit.notes)
     # friction in N·m·s/rad needs the final constants
     friction_params = prior.friction if fric_fit is None else fric_fit.parameters(constants)
     # 3. gravity (needs torque constants and friction)
@@ -312,21 +302,40 @@ def identify(
     # 4. dynamics (needs torque constants and the friction steepness)
     d_fit, check = _dynamic_step(model, dynamics, validation, constants, friction_params,
                                  period)
-    if d_fit is not None:
-        notes.extend(d_fit.notes)
-        friction_params = d_fit.friction
-    fits = (fric_fit, k_fit, g_fit, d_fit)
-    statistics = {key: {'bag': rec.name, **fit.to_dict()}
-                  for (key, rec), fit in zip(recordings.items(), fits, strict=True)
-                  if rec is not None and fit is not None}
-    if check is not None and validation is not None:
-        statistics['validation'] = {'bag': validation.name, **check.to_dict()}
+    notes.extend(() if d_fit is None else d_fit.notes)
+    friction_params = friction_params if d_fit is None else d_fit.friction
+    statistics = _statistics(recordings, (fric_fit, k_fit, g_fit, d_fit), validation, check)
     identified = np.zeros(model.n, dtype=bool) if k_fit is None else k_fit.identified
     params = _parameters(model, constants, identified, friction_params, g_fit, prior,
                          statistics, recordings, urdf_name)
     if d_fit is not None:
         params = _with_dynamics(model, params, d_fit, g_fit is None)
     return IdentifyResult(params, fric_fit, k_fit, g_fit, prior, tuple(notes), d_fit, check)
+
+
+def _check_recordings(recordings: Mapping[str, Recording | None],
+                      validation: Recording | None) -> list[str]:
+    """Refuse a run with nothing to do; return notes on recordings without velocities."""
+    if all(rec is None for rec in recordings.values()):
+        raise ConfigError('identify: nothing to do; give --friction, --torque-constants, '
+                          '--gravity and/or --dynamics recordings')
+    if validation is not None and recordings['dynamics'] is None:
+        raise ConfigError('--validate: needs --dynamics (it checks the dynamic fit)')
+    return [f'{rec.name}: no velocities in the bag; differentiated the positions (centred, '
+            f'{VELOCITY_WINDOW * 1e3:.0f} ms window)' for rec in recordings.values()
+            if rec is not None and rec.velocity_source == 'differentiated']
+
+
+def _statistics(recordings: Mapping[str, Recording | None], fits: Sequence[Any],
+                validation: Recording | None,
+                check: DynamicValidation | None) -> dict[str, Any]:
+    """Return the file's ``statistics``: each step's figures with its bag, and the check."""
+    out = {key: {'bag': rec.name, **fit.to_dict()}
+           for (key, rec), fit in zip(recordings.items(), fits, strict=True)
+           if rec is not None and fit is not None}
+    if check is not None and validation is not None:
+        out['validation'] = {'bag': validation.name, **check.to_dict()}
+    return out
 
 
 def _dynamic_step(model: RobotModel, recording: Recording | None,

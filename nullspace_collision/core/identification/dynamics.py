@@ -381,12 +381,9 @@ def identify_dynamics(
                       bandwidth=bandwidth, window=window)
     _check_motion(model, data, min_speed, min_acceleration)
     b = DynamicBasis.from_model(model) if basis is None else basis
-    y_b, offset = b.regressor_and_offset(model, data.q, data.dq, data.ddq)
-    design = np.concatenate([y_b, friction_regressor(data.dq, k, friction.alpha)], axis=2)
+    design, offset, names = _design(model, b, data, k, friction.alpha)
     delay = best_delay(data, design, offset, max_delay) if max_delay > 0.0 else 0.0
     target = data.tau_later(delay) - offset
-    names = (*b.names(model), *(f'{j}.S' for j in model.joint_names),
-             *(f'{j}.viscous' for j in model.joint_names))
     coef, cov, cond, sigma = _weighted_fit(design, target, iterations)
     if cond > max_condition:
         _refuse_ill_conditioned(model, design, names, cond, max_condition)
@@ -398,13 +395,35 @@ def identify_dynamics(
                      rms=float(np.sqrt(np.mean(resid ** 2))), residual_unit='N·m',
                      samples=int(resid.size))
     fric, notes = _friction(model, coef[b.size:], std[b.size:], friction.alpha)
-    arm_rows = np.searchsorted(b.base_columns, 10 * n + np.arange(n))
-    pi = b.equivalent_parameters(b.nominal_parameters(model), coef[:b.size])
-    is_base = np.isin(10 * n + np.arange(n), b.base_columns)
-    arm_std = np.where(is_base, std[np.minimum(arm_rows, b.size - 1)], math.nan)
-    return DynamicFit(basis=b, regression=reg, friction=fric, armature=np.array(pi[10 * n:]),
+    armature, arm_std = _armature(model, b, coef[:b.size], std[:b.size])
+    return DynamicFit(basis=b, regression=reg, friction=fric, armature=armature,
                       armature_std=arm_std, joint_rms=np.sqrt(np.mean(resid ** 2, axis=0)),
                       noise_std=sigma, data=data.to_dict(), notes=notes, current_delay=delay)
+
+
+def _design(model: RobotModel, basis: DynamicBasis, data: Excitation, torque_constants: FloatArray,
+            alpha: FloatArray) -> tuple[FloatArray, FloatArray, tuple[str, ...]]:
+    """Return the regression's design (N, n, p), the rounding offset (N, n) and the names."""
+    y_b, offset = basis.regressor_and_offset(model, data.q, data.dq, data.ddq)
+    design = np.concatenate([y_b, friction_regressor(data.dq, torque_constants, alpha)], axis=2)
+    names = (*basis.names(model), *(f'{j}.S' for j in model.joint_names),
+             *(f'{j}.viscous' for j in model.joint_names))
+    return design, offset, names
+
+
+def _armature(model: RobotModel, basis: DynamicBasis, theta: FloatArray,
+              std: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Return the equivalent model's rotor inertias and their standard errors [kg·m²], (n,).
+
+    A joint's armature has a standard error only where its column is a base column (else
+    NaN: it is the URDF's, merged into another parameter).
+    """
+    n = model.n
+    pi = basis.equivalent_parameters(basis.nominal_parameters(model), theta)
+    columns = 10 * n + np.arange(n)
+    rows = np.minimum(np.searchsorted(basis.base_columns, columns), basis.size - 1)
+    return (np.array(pi[10 * n:]),
+            np.where(np.isin(columns, basis.base_columns), std[rows], math.nan))
 
 
 def _friction(model: RobotModel, values: FloatArray, std: FloatArray,
