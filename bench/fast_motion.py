@@ -53,7 +53,6 @@ import numpy as np
 from nullspace_collision.arrays import BoolArray, FloatArray
 from nullspace_collision.calibration import settled
 from nullspace_collision.config import build_pipeline
-from nullspace_collision.core.detector import DetectionPipeline
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, parse_scenario
 
 NAME = 'fast_motion'
@@ -115,11 +114,6 @@ class Methods:
             out[name] = batch.statistic / np.maximum(1.0, batch.gain / pipeline.gain_limit)
             out[joint] = np.abs(batch.tau_ext)
         return out
-
-    @property
-    def pipeline(self) -> DetectionPipeline:
-        """The pipeline whose observer sets the settling time after a contact."""
-        return self.dynamic
 
 
 def flags(values: dict[str, FloatArray], thresholds: dict[str, Any]) -> dict[str, BoolArray]:
@@ -185,7 +179,7 @@ def calibrate(methods: Methods, plan: Plan,
     for name in plan.motions:
         run = Simulator(calibration_scenario(name), seed=plan.calibration_seed).run()
         values = methods.values(run)
-        free = settled(methods.pipeline, run.collision, run.stamp_ns)
+        free = settled(methods.dynamic, run.collision, run.stamp_ns)  # its observer's lag
         peaks[name] = {}
         for method, value in values.items():
             kept = value[free]

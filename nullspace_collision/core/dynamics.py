@@ -206,10 +206,18 @@ class MomentumObserver:
         prev_q = np.vstack([last_q[None], q[:-1]])
         prev_dq = np.vstack([last_dq[None], dq[:-1]])
         prev_stamp = np.concatenate([[last_stamp], stamps[:-1]])
-        step = stamps - prev_stamp
-        valid = (step > 0) & (step <= self.max_gap_ns)
-        frac = np.where(valid, np.minimum(self._delay_ns / np.maximum(step, 1), 1.0), 0.0)
+        frac = np.array([self._delay_fraction(int(step)) for step in stamps - prev_stamp])
         return q - frac[:, None] * (q - prev_q), dq - frac[:, None] * (dq - prev_dq)
+
+    def _delay_fraction(self, step_ns: int) -> float:
+        """Return how far back towards the previous sample the delayed motion lies [-].
+
+        ``delay / step`` (at most 1: the previous sample) when the sample continues the
+        integration, 0 after a gap or a restart (nothing to interpolate with).
+        """
+        if not 0 < step_ns <= self.max_gap_ns:
+            return 0.0
+        return min(self._delay_ns / step_ns, 1.0)
 
     def advance(self, stamp_ns: int, q: ArrayLike, dq: ArrayLike, tau_s: ArrayLike,
                 state: ObserverState) -> ObserverState:
@@ -229,10 +237,8 @@ class MomentumObserver:
         qa, dqa = qv, dqv
         last_q, last_dq, last = state.position, state.velocity, state.stamp_ns
         if self._delay_ns and last_q is not None and last_dq is not None and last is not None:
-            step = int(stamp_ns) - last  # as in _aligned, without its batch arrays
-            if 0 < step <= self.max_gap_ns:
-                frac = min(self._delay_ns / step, 1.0)
-                qa, dqa = qv - frac * (qv - last_q), dqv - frac * (dqv - last_dq)
+            frac = self._delay_fraction(int(stamp_ns) - last)  # _aligned, for one sample
+            qa, dqa = qv - frac * (qv - last_q), dqv - frac * (dqv - last_dq)
         momentum = pin.crba(model, data, qa) @ dqa
         power = tau + pin.computeCoriolisMatrix(model, data, qa, dqa).T @ dqa
         return self._advance(state, int(stamp_ns), momentum, power, qv, dqv)
