@@ -14,7 +14,10 @@ parameters of ``config/identified/xarm6_mock.yaml``, task direction base z):
   decision :math:`\|\tau_n\| > \sigma \max(1, g / g_{limit})`);
 * ``ours_unguarded``: :math:`\|\tau_n\|` alone, the paper's decision;
 * ``residual``: the per-joint direct residual, :math:`\max_i |\tau_{ext,i}| / \sigma_i`;
-* ``mo20``: the momentum observer of gain 20/s on the same torque, per joint.
+* ``mo20``: the momentum observer of gain 20/s on the same torque, per joint;
+* ``*_dynamic``: the same statistics on the detector with ``dynamics: momentum_observer``
+  (the momentum observer's residual ``r`` on the identified M, C, g at the shipped gain
+  replaces :math:`\tau_{ext}`; ``observer_dynamic`` thresholds ``r`` per joint).
 
 Each method's own rule is the paper's: thresholds of 1.2 times the largest value per channel
 over ``random_workspace_free`` (the same motion distribution, another seed, no contact),
@@ -56,7 +59,7 @@ from nullspace_collision.arrays import BoolArray, FloatArray
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.baselines import MomentumObserver
-from nullspace_collision.core.detector import BatchResult, DetectionPipeline
+from nullspace_collision.core.detector import BatchResult, DetectionPipeline, Dynamics
 from nullspace_collision.core.nullspace import NullSpaceProjector
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, parse_scenario
 
@@ -129,7 +132,8 @@ class Signals:
         tau_ext: the pipeline's compensated torque [N·m], (N, n).
         jacobian: the TCP Jacobian in the task directions' axes, (N, 6, n).
         pipeline: the detection pipeline (model, estimator, projector, gain limit).
-        batch: its :meth:`DetectionPipeline.process` result on the run.
+        batch: its :meth:`DetectionPipeline.process` result on the run (with dynamics,
+            ``tau_ext`` is the momentum observer's residual).
     """
 
     t: FloatArray
@@ -144,7 +148,7 @@ class Signals:
 def signals(pipeline: DetectionPipeline, run: SimRun) -> Signals:
     """Run the batch engine once on ``run`` and keep what the methods need."""
     pipeline.reset()
-    batch = pipeline.process(run.q, run.dq, run.effort)
+    batch = pipeline.process(run.q, run.dq, run.effort, run.stamp_ns)
     return Signals(t=np.asarray(run.t), q=np.asarray(run.q), dq=np.asarray(run.dq),
                    tau_ext=batch.tau_ext, jacobian=pipeline.task_jacobian(run.q),
                    pipeline=pipeline, batch=batch)
@@ -169,11 +173,13 @@ class Method:
         rule: maps the calibration run's channels to one threshold per channel, (k,).
         fit: for a statistic with parameters estimated on the calibration run (a noise
             covariance): maps the calibration run's :class:`Signals` to ``channels``.
+        dynamics: the pipeline's ``dynamics`` whose :class:`Signals` the method sees.
     """
 
     channels: Channels
     rule: Rule = paper_rule
     fit: Callable[[Signals], Channels] | None = None
+    dynamics: Dynamics = 'static'
 
     def _channels(self, calibration: Signals, s: Signals) -> FloatArray:
         fn = self.channels if self.fit is None else self.fit(calibration)
@@ -190,9 +196,10 @@ class Method:
                                  axis=1))
 
 
-def method(channels: Channels, rule: Rule = paper_rule) -> Method:
+def method(channels: Channels, rule: Rule = paper_rule,
+           dynamics: Dynamics = 'static') -> Method:
     """Return the :class:`Method` of ``channels`` calibrated by ``rule``."""
-    return Method(channels, rule)
+    return Method(channels, rule, dynamics=dynamics)
 
 
 def guarded_norm(s: Signals) -> FloatArray:
@@ -238,12 +245,19 @@ METHODS: dict[str, Method] = {
     'whitened': Method(guarded_norm, fit=projected('whitened')),
     'residual': method(lambda s: s.tau_ext),
     'mo20': method(observer(20.0)),
+    'ours_dynamic': method(guarded_norm, dynamics='momentum_observer'),
+    'whitened_dynamic': Method(guarded_norm, fit=projected('whitened'),
+                               dynamics='momentum_observer'),
+    'observer_dynamic': method(lambda s: s.tau_ext, dynamics='momentum_observer'),
 }
 LABELS = {'ours': 'null space, guarded (ours, shipped)',
           'ours_unguarded': 'null space, no guard (paper)',
           'orthogonal': 'null space, orthogonal projection',
           'whitened': 'null space, whitened statistic',
-          'residual': 'per-joint residual', 'mo20': 'momentum observer K=20'}
+          'residual': 'per-joint residual', 'mo20': 'momentum observer K=20',
+          'ours_dynamic': 'null space, guarded, with dynamics',
+          'whitened_dynamic': 'null space, whitened, with dynamics',
+          'observer_dynamic': 'momentum observer per joint (identified dynamics)'}
 
 
 # -- events and scoring ----------------------------------------------------------------------
@@ -411,10 +425,13 @@ def _ms(values: FloatArray, percentile: float) -> float | None:
 def run_bench(plan: Plan, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Calibrate on the free run, score every method on the evaluation runs; return figures."""
     config = identified_config().with_changes({'task_directions': list(DIRECTION)})
-    pipeline = build_pipeline(config)
+    pipelines = {dyn: build_pipeline(config.with_changes({'dynamics': dyn}))
+                 for dyn in sorted({m.dynamics for m in METHODS.values()})}
+    pipeline = pipelines['static']
     free_sc = workspace('random_workspace_free', plan.calibration_seed, plan.free_postures)
     free_run = Simulator(free_sc, seed=plan.calibration_seed).run()
-    calibration = signals(pipeline, free_run)
+    calibrations = {dyn: signals(pipe, free_run) for dyn, pipe in pipelines.items()}
+    calibration = calibrations['static']
     log(f'calibration: random_workspace_free seed {plan.calibration_seed}, '
         f'{free_run.duration:.0f} s, max gain {calibration.batch.gain.max():.3g}')
     scored = {name: Scored([], [], []) for name in METHODS}
@@ -425,11 +442,11 @@ def run_bench(plan: Plan, log: Callable[[str], None] = print) -> dict[str, Any]:
         sim_run = Simulator(sc, seed=seed).run()
         ev = events(sc, sim_run)
         runs.append(ev)
-        evaluation = signals(pipeline, sim_run)
-        gains.append(float(evaluation.batch.gain.max()))
+        evaluations = {dyn: signals(pipe, sim_run) for dyn, pipe in pipelines.items()}
+        gains.append(float(evaluations['static'].batch.gain.max()))
         grace = int(round(GRACE * ev.rate_hz))
         for name, fn in METHODS.items():
-            stat = fn(calibration, evaluation)
+            stat = fn(calibrations[fn.dynamics], evaluations[fn.dynamics])
             scored[name].stats.append(stat)
             scored[name].peaks.append(window_peaks(stat, ev.pushes, grace))
             scored[name].press_peaks.append(window_peaks(stat, ev.presses, grace))
@@ -443,7 +460,7 @@ def run_bench(plan: Plan, log: Callable[[str], None] = print) -> dict[str, Any]:
             'all': at_false_alarm_rate(scored[name], runs, limit),
             'strong': at_false_alarm_rate(scored[name], runs, limit, STRONG)}
             for limit in EQUAL_FA}
-        sigma = METHODS[name].thresholds(calibration)
+        sigma = METHODS[name].thresholds(calibrations[METHODS[name].dynamics])
         methods[name] = {'label': LABELS.get(name, name),
                          'thresholds': [round(float(v), 6) for v in sigma],
                          'own_rule': own,
@@ -503,7 +520,7 @@ def plot(payload: dict[str, Any], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.8), sharey=True)
-    colours = dict(zip(payload['methods'], ['C3', 'C1', 'C0', 'C2', 'C4', 'C5', 'C6'],
+    colours = dict(zip(payload['methods'], [f'C{k}' for k in (3, 1, 0, 2, 4, 5, 6, 7, 8)],
                        strict=False))
     floor = 0.02  # FA/min plotted for zero false alarms on the log axis
     for ax, key, title in ((axes[0], 'detection_rate', 'all pushes (10-60 N)'),
