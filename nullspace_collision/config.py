@@ -35,6 +35,7 @@ from .core.detector import CollisionDetector, DetectionPipeline
 from .core.dynamics import MomentumObserver
 from .core.model import RobotModel
 from .core.nullspace import NullSpaceProjector, task_space_metric
+from .core.task_force import TaskForceChannel
 from .exceptions import ConfigError, InvalidValue, NullspaceCollisionError, UnknownName
 from .held_stderr import HeldStderr
 from .package_files import existing_file, package_root, resolve_file, shipped_urdf
@@ -196,6 +197,7 @@ class DetectorConfig:
             raise InvalidValue('tip_frame', "''", 'a frame name of the URDF')
         _check_directions(out['task_directions'], n)
         _check_statistic(out, n)
+        _check_task_force(out)
         _check_efforts(out, n)
         _check_files(out, base_dir)
         return cls(**out, source=source)
@@ -293,6 +295,16 @@ def _check_directions(flat: tuple[float, ...], joints: int) -> None:
         raise InvalidValue('task_directions', list(flat),
                            f'fewer than {joints} directions (m < n): with {v.shape[0]} a tool '
                            f'force explains every torque and nothing can be detected')
+
+
+def _check_task_force(out: dict[str, Any]) -> None:
+    """Refuse task-force limits whose count is neither 1 nor the number of directions."""
+    directions = len(out['task_directions']) // 6 or 6
+    for name in ('max_task_force', 'max_task_force_rate'):
+        count = len(out[name])
+        if count not in (0, 1, directions):
+            raise InvalidValue(name, list(out[name]),
+                               f'1 value or {directions} (one per task direction), got {count}')
 
 
 def _check_statistic(out: dict[str, Any], n: int) -> None:
@@ -522,9 +534,13 @@ def build_pipeline(config: DetectorConfig, model: RobotModel | None = None) -> D
                                str(err)) from err
         raise InvalidValue('task_directions', list(config.task_directions), str(err)) from err
     detector = CollisionDetector(config.threshold, config.debounce_samples, config.latch)
+    norms = np.ones(6) if projector.directions is None else \
+        np.linalg.norm(projector.directions, axis=0)
+    channel = TaskForceChannel(norms, config.max_task_force, config.max_task_force_rate,
+                               config.task_force_rate_window)
     return DetectionPipeline(model, estimator, projector, detector,
                              task_frame=config.task_frame, gain_limit=config.gain_limit,
-                             observer=build_observer(config, model))
+                             observer=build_observer(config, model), task_force=channel)
 
 
 def build_observer(config: DetectorConfig, model: RobotModel) -> MomentumObserver | None:

@@ -242,5 +242,7 @@ def live_inputs(samples: Sequence[LiveSample], *, source: str, topic: str,
         gain=np.full(count, np.nan), degraded=np.zeros(count, dtype=bool),
         threshold=np.full(count, float(threshold)),
         collision=column('decision', bool) & ~column('fail_safe', bool),
-        statistic=norm)  # the node publishes ||tau_n||; a whitened statistic is not sent
+        statistic=norm,  # the node publishes ||tau_n||; a whitened statistic is not sent
+        task_force=np.zeros((count, 0)),  # ~/task_force is not joined: no tool force
+        channels=np.zeros(count, dtype=np.int64))
     return recording, result

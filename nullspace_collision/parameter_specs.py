@@ -139,6 +139,20 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'collision threshold sigma on the statistic (paper: 1.2 x the largest '
                   'collision-free norm of tau_n [N*m]; whitened: dimensionless)', live=True,
                   number=THRESHOLD_RANGE),
+    ParameterSpec('max_task_force', 'floats', [],
+                  'the envelope of the tool force along each task direction (1 value for all, '
+                  'or one per direction; N for a force, N*m for a moment): a larger estimate '
+                  'is a collision on the second channel, which sees the blind spot along V '
+                  '(empty: no envelope)', live=True,
+                  number=NumberRange(low=0.0, low_open=True, unit='N')),
+    ParameterSpec('max_task_force_rate', 'floats', [],
+                  'the fastest rise of the tool force along each task direction a tool press '
+                  'can have (1 value or one per direction): a faster rise is a collision on '
+                  'the second channel (empty: no limit)', live=True,
+                  number=NumberRange(low=0.0, low_open=True, unit='N/s')),
+    ParameterSpec('task_force_rate_window', 'float', 0.05,
+                  'the window over which max_task_force_rate measures the rise',
+                  number=NumberRange(low=0.0, high=10.0, low_open=True, unit='s')),
     ParameterSpec('effort_unit', 'str', 'torque', 'what joint_states.effort holds: current '
                   '[A] (times torque_constants) or torque [N*m]',
                   choices=('current', 'torque')),

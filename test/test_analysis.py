@@ -235,7 +235,8 @@ def synthetic(norm: np.ndarray, flagged: np.ndarray, truth: GroundTruth) -> tupl
                           effort=zeros, velocity_source='bag', truth=truth)
     result = BatchResult(tau_ext=2.0 * tau_n, tau_n=tau_n, norm=norm, gain=np.ones(count),
                          degraded=np.zeros(count, dtype=bool), threshold=np.full(count, 2.0),
-                         collision=flagged, statistic=norm)
+                         collision=flagged, statistic=norm, task_force=np.zeros((count, 1)),
+                         channels=np.where(flagged, 1, 0))
     return recording, result
 
 

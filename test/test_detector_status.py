@@ -29,6 +29,8 @@ KEYS = {
     'degraded', 'processing p50 [us]', 'processing p99 [us]', 'stale_timeout [s]',
     'fail_safe', 'fail-safe collisions sent', 'debounce_samples', 'latch', 'task_directions',
     'task_frame', 'effort_unit', 'plausible |effort| max', 'last error', 'dynamics',
+    'task force', 'task force std', 'last channels', 'max_task_force',
+    'max_task_force_rate [N/s]', 'contacts published', 'last contact',
 }
 #: ... and with dynamics momentum_observer also these.
 OBSERVER_KEYS = {'observer_gain [1/s]', 'observer restarts', 'observer model',
@@ -59,7 +61,7 @@ def good(node: DetectorNode, stamp_ns: int) -> object:
 
 
 def test_the_keys_are_the_contract(node: DetectorNode, context: Context) -> None:
-    """The status carries exactly the 35 keys of the node's diagnostics (39 with dynamics)."""
+    """The status carries exactly the 42 keys of the node's diagnostics (46 with dynamics)."""
     status = node.diagnostic_status()
     assert set(values(status)) == KEYS and len(status.values) == len(KEYS)
     assert status.name.endswith('detector_status: collision detection')

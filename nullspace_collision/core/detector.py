@@ -36,19 +36,27 @@ largest gain seen in the collision-free run the threshold was calibrated on.
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ..arrays import BoolArray, FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
-from ..values import NumberRange
 from .compensation import TorqueEstimator
+from .decision import (
+    DEBOUNCE_RANGE,
+    GAIN_LIMIT_RANGE,
+    MAX_DEBOUNCE,
+    THRESHOLD_RANGE,
+    CollisionDetector,
+    DetectorState,
+)
 from .dynamics import MomentumObserver, ObserverState
+from .isolation import Contact, ContactIsolator
 from .model import RobotModel
 from .nullspace import NullSpaceProjector
+from .task_force import NULL_SPACE, TASK_FORCE, TASK_FORCE_RATE, TaskForceChannel
 
 __all__ = [
     'DEBOUNCE_RANGE',
@@ -78,214 +86,11 @@ DEFAULT_GAIN_LIMIT = 5.0
 #: (Okabe and Honda 2026, §4) [-].
 PAPER_SAFETY_FACTOR = 1.2
 
-#: Largest ``debounce_samples`` accepted (10 s at 1 kHz).
-MAX_DEBOUNCE = 10_000
-
-#: The domains of the detector's settings, declared here once: the configuration's parameters
-#: (:data:`nullspace_collision.config.PARAMETERS`) take theirs from these.
-#: ``threshold`` sigma: positive and finite, with no upper cap (a calibration near a
-#: singularity or of another statistic may need any value) [N·m, or - for a whitened one].
-THRESHOLD_RANGE = NumberRange(low=0.0, low_open=True, unit='N·m')
-#: ``debounce_samples``: consecutive samples above the threshold before a flag.
-DEBOUNCE_RANGE = NumberRange(low=1, high=MAX_DEBOUNCE, integer=True)
-#: ``gain_limit`` [-]: a projector's gain is at least 1.
-GAIN_LIMIT_RANGE = NumberRange(low=1.0, high=1.0e6)
-
-
-def _check_threshold(value: float) -> float:
-    return THRESHOLD_RANGE.check('threshold', value)
-
-
-def _check_debounce(value: int) -> int:
-    return int(DEBOUNCE_RANGE.check('debounce_samples', value))
-
-
-def _check_latch(value: bool) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise InvalidValue('latch', repr(value), 'true or false')
-    return bool(value)
-
-
-def _check_gain_limit(value: float) -> float:
-    return GAIN_LIMIT_RANGE.check('gain_limit', value)
-
-
-@dataclass(frozen=True)
-class DetectorState:
-    """A snapshot of :class:`CollisionDetector`'s state.
-
-    Attributes:
-        count: consecutive samples above the threshold, up to and including the last one.
-        latched: whether a latched collision is being held (only with ``latch``).
-        collision: the last decision.
-        samples: samples seen since construction or the last :meth:`CollisionDetector.reset`.
-    """
-
-    count: int
-    latched: bool
-    collision: bool
-    samples: int
-
-
-class CollisionDetector:
-    r"""The decision: ``||tau_n|| > sigma`` for ``debounce_samples`` samples in a row.
-
-    With ``latch`` the decision stays true, once reached, until :meth:`reset`. The same
-    decision is available per sample (:meth:`update`) and for a batch (:meth:`run`); a batch
-    continues from the current state, so ``run(a); run(b)`` equals ``run(a + b)`` equals
-    ``update`` over every sample.
-
-    Args:
-        threshold: ``sigma`` [N·m], > 0 (the paper sets :data:`PAPER_SAFETY_FACTOR`
-            ``max ||tau_n||`` of a collision-free run).
-        debounce_samples: ``k >= 1``; a collision is flagged once ``k`` consecutive samples
-            are above the threshold (1: on the first one).
-        latch: hold a flagged collision until :meth:`reset`.
-
-    Raises:
-        InvalidValue: a parameter out of its domain.
-    """
-
-    def __init__(self, threshold: float, debounce_samples: int = 1, latch: bool = False) -> None:
-        self._threshold = _check_threshold(threshold)
-        self._debounce = _check_debounce(debounce_samples)
-        self._latch = _check_latch(latch)
-        self._count = 0
-        self._latched = False
-        self._collision = False
-        self._samples = 0
-
-    # -- parameters (change live, validated) ---------------------------------------------
-    @property
-    def threshold(self) -> float:
-        """The threshold ``sigma`` [N·m]."""
-        return self._threshold
-
-    @threshold.setter
-    def threshold(self, value: float) -> None:
-        self._threshold = _check_threshold(value)
-
-    @property
-    def debounce_samples(self) -> int:
-        """Consecutive samples above the threshold needed to flag a collision."""
-        return self._debounce
-
-    @debounce_samples.setter
-    def debounce_samples(self, value: int) -> None:
-        self._debounce = _check_debounce(value)
-
-    @property
-    def latch(self) -> bool:
-        """Whether a flagged collision is held until :meth:`reset`.
-
-        Turning the latch off releases a held collision (the next sample decides alone).
-        """
-        return self._latch
-
-    @latch.setter
-    def latch(self, value: bool) -> None:
-        self._latch = _check_latch(value)
-        if not self._latch:
-            self._latched = False
-
-    # -- state -----------------------------------------------------------------------------
-    @property
-    def state(self) -> DetectorState:
-        """The current state (a snapshot)."""
-        return DetectorState(self._count, self._latched, self._collision, self._samples)
-
-    @property
-    def collision(self) -> bool:
-        """The last decision."""
-        return self._collision
-
-    def reset(self) -> None:
-        """Forget the history: no count, no latched collision, no collision."""
-        self._count = 0
-        self._latched = False
-        self._collision = False
-        self._samples = 0
-
-    # -- decisions -------------------------------------------------------------------------
-    def update(self, norm: float, scale: float = 1.0) -> bool:
-        """Decide on one sample.
-
-        Args:
-            norm: ``||tau_n||`` [N·m], finite and >= 0.
-            scale: factor >= 1 on the threshold for this sample (the conditioning guard's
-                ``max(1, gain / gain_limit)``); may be ``inf``.
-
-        Returns:
-            Whether a collision is flagged after this sample.
-
-        Raises:
-            InvalidValue: ``norm`` is negative or not finite, or ``scale`` is below 1 or NaN.
-        """
-        if not (math.isfinite(norm) and norm >= 0.0):
-            raise InvalidValue('norm', norm, 'a finite number >= 0 [N·m]')
-        if not scale >= 1.0:
-            raise InvalidValue('scale', scale, 'a number >= 1')
-        above = norm > self._threshold * scale
-        self._count = self._count + 1 if above else 0
-        active = self._count >= self._debounce
-        if self._latch:
-            self._latched = self._latched or active
-            active = self._latched
-        self._collision = active
-        self._samples += 1
-        return active
-
-    def run(self, norms: ArrayLike, scale: ArrayLike | None = None) -> BoolArray:
-        """Decide on a batch of samples in time order, continuing from the current state.
-
-        Args:
-            norms: ``||tau_n||`` [N·m], shape (T,), finite and >= 0.
-            scale: threshold factors >= 1, shape (T,) or a scalar; None for 1.
-
-        Returns:
-            The decision after each sample, shape (T,) bool; identical to calling
-            :meth:`update` on each sample.
-
-        Raises:
-            DimensionMismatch: ``norms`` is not 1-D or ``scale`` does not match it.
-            InvalidValue: a norm is negative or not finite, or a scale is below 1 or NaN.
-        """
-        values = np.asarray(norms, dtype=float)
-        if values.ndim != 1:
-            raise DimensionMismatch('norms', '(T,)', values.shape)
-        factor = np.ones_like(values) if scale is None else np.asarray(scale, dtype=float)
-        factor = np.broadcast_to(factor, values.shape) if factor.ndim == 0 else factor
-        if factor.shape != values.shape:
-            raise DimensionMismatch('scale', f'({values.shape[0]},)', factor.shape)
-        bad = ~(np.isfinite(values) & (values >= 0.0))
-        if np.any(bad):
-            index = int(np.argmax(bad))
-            raise InvalidValue(f'norms[{index}]', values[index], 'a finite number >= 0 [N·m]')
-        low = ~(factor >= 1.0)
-        if np.any(low):
-            index = int(np.argmax(low))
-            raise InvalidValue(f'scale[{index}]', factor[index], 'a number >= 1')
-        total = values.shape[0]
-        if total == 0:
-            return np.zeros(0, dtype=bool)
-        above = values > self._threshold * factor
-        times = np.arange(total)
-        # Index of the last sample at or before t that was not above (-1: none yet).
-        last_below = np.maximum.accumulate(np.where(above, -1, times))
-        count = np.where(last_below < 0, times + 1 + self._count, times - last_below)
-        active = count >= self._debounce
-        if self._latch:
-            active = np.logical_or.accumulate(active) | self._latched
-            self._latched = bool(active[-1])
-        self._count = int(count[-1])
-        self._collision = bool(active[-1])
-        self._samples += total
-        return active
 
 
 @dataclass(frozen=True)
 class NullSpaceTorques:
-    """The torques of one sample or a batch, before any decision.
+    r"""The torques of one sample or a batch, before any decision.
 
     Attributes:
         tau_ext: external joint torque [N·m], shape (..., n), in model joint order (with a
@@ -295,6 +100,8 @@ class NullSpaceTorques:
         gain: projector noise gain ``||P||_2`` [-], shape (...).
         statistic: what the threshold applies to, shape (...): ``norm``, or for the whitened
             projection the Mahalanobis norm ``||L^-1 tau_n||`` [-].
+        task_force: the tool force along the task directions the projection removed,
+            :math:`\hat x`, shape (..., m) (:meth:`NullSpaceProjector.task_force`).
     """
 
     tau_ext: FloatArray
@@ -302,11 +109,12 @@ class NullSpaceTorques:
     norm: FloatArray
     gain: FloatArray
     statistic: FloatArray
+    task_force: FloatArray
 
 
 @dataclass(frozen=True)
 class StepResult:
-    """What :meth:`DetectionPipeline.step` found for one sample.
+    r"""What :meth:`DetectionPipeline.step` found for one sample.
 
     Attributes:
         tau_ext: external joint torque [N·m], (n,), model joint order.
@@ -317,6 +125,10 @@ class StepResult:
         threshold: the effective threshold ``sigma max(1, gain / gain_limit)`` [N·m].
         collision: the decision after this sample (debounce and latch applied).
         statistic: what the threshold applies to (``norm`` unless whitened).
+        task_force: the tool force estimate :math:`\hat x`, (m,).
+        channels: the channels above their limits on this sample, bits of
+            :mod:`~nullspace_collision.core.task_force` (``NULL_SPACE``, ``TASK_FORCE``,
+            ``TASK_FORCE_RATE``; 0: none).
     """
 
     tau_ext: FloatArray
@@ -327,6 +139,8 @@ class StepResult:
     threshold: float
     collision: bool
     statistic: float
+    task_force: FloatArray
+    channels: int
 
 
 @dataclass(frozen=True)
@@ -342,6 +156,9 @@ class BatchResult:
         threshold: effective threshold [N·m], (T,).
         collision: decision after each sample, (T,) bool.
         statistic: what the threshold applies to, (T,) (``norm`` unless whitened).
+        task_force: the tool force estimate, (T, m).
+        channels: the channels above their limits per sample, (T,) int (see
+            :class:`StepResult`).
     """
 
     tau_ext: FloatArray
@@ -352,6 +169,17 @@ class BatchResult:
     threshold: FloatArray
     collision: BoolArray
     statistic: FloatArray
+    task_force: FloatArray
+    channels: NDArray[np.int64]
+
+    def step(self, k: int) -> StepResult:
+        """Return sample ``k`` as a :class:`StepResult`."""
+        return StepResult(tau_ext=self.tau_ext[k], tau_n=self.tau_n[k],
+                          norm=float(self.norm[k]), gain=float(self.gain[k]),
+                          degraded=bool(self.degraded[k]), threshold=float(self.threshold[k]),
+                          collision=bool(self.collision[k]),
+                          statistic=float(self.statistic[k]), task_force=self.task_force[k],
+                          channels=int(self.channels[k]))
 
     def __len__(self) -> int:
         return int(self.norm.shape[0])
@@ -378,6 +206,8 @@ class DetectionPipeline:
         gain_limit: projector gain above which a sample is degraded and the threshold scaled.
         observer: a momentum observer on the joints of ``model`` (its residual replaces
             ``tau_ext``), or None for the paper's quasi-static torque.
+        task_force: the second channel's limits on the tool force estimate, or None for
+            none (:mod:`~nullspace_collision.core.task_force`).
 
     Raises:
         DimensionMismatch: the estimator or projector does not match the model.
@@ -394,6 +224,7 @@ class DetectionPipeline:
         task_frame: TaskFrame = 'base',
         gain_limit: float = DEFAULT_GAIN_LIMIT,
         observer: MomentumObserver | None = None,
+        task_force: TaskForceChannel | None = None,
     ) -> None:
         if estimator.model.n != model.n or estimator.model.joint_names != model.joint_names:
             raise DimensionMismatch('estimator', f'joints {model.joint_names}',
@@ -405,12 +236,27 @@ class DetectionPipeline:
         self.detector = detector
         self.task_frame: TaskFrame = task_frame
         self._projector = self._check_projector(projector)
-        self._gain_limit = _check_gain_limit(gain_limit)
+        self._gain_limit = GAIN_LIMIT_RANGE.check('gain_limit', gain_limit)
         self.n = model.n
         if observer is not None and observer.model.joint_names != model.joint_names:
             raise DimensionMismatch('observer', f'joints {model.joint_names}',
                                     observer.model.joint_names)
         self.observer = observer
+        self.task_force = self._check_channel(task_force)
+        self._isolator: ContactIsolator | None = None
+
+    def _check_channel(self, channel: TaskForceChannel | None) -> TaskForceChannel:
+        norms = self._direction_norms()
+        if channel is None:
+            return TaskForceChannel(norms)
+        if channel.m != norms.size:
+            raise DimensionMismatch('max_task_force', f'{norms.size} task directions',
+                                    channel.m)
+        return channel
+
+    def _direction_norms(self) -> FloatArray:
+        v = self._projector.directions
+        return np.ones(6) if v is None else np.linalg.norm(v, axis=0)
 
     def _check_projector(self, projector: NullSpaceProjector) -> NullSpaceProjector:
         if (projector.task_dim, projector.joints) != (6, self.model.n):
@@ -441,9 +287,16 @@ class DetectionPipeline:
                 ones stay in use.
         """
         old = self._projector
-        self.projector = NullSpaceProjector(6, self.model.n, directions,
-                                            projection=old.projection,
-                                            noise_covariance=old.noise_covariance)
+        projector = NullSpaceProjector(6, self.model.n, directions,
+                                       projection=old.projection,
+                                       noise_covariance=old.noise_covariance)
+        old_channel = self.task_force
+        self.projector = projector
+        norms = self._direction_norms()
+        same = norms.size == old_channel.m  # else the limits no longer fit: none
+        self.task_force = TaskForceChannel(norms, old_channel.max_force if same else (),
+                                           old_channel.max_rate if same else (),
+                                           old_channel.window)
 
     @property
     def gain_limit(self) -> float:
@@ -452,7 +305,7 @@ class DetectionPipeline:
 
     @gain_limit.setter
     def gain_limit(self, value: float) -> None:
-        self._gain_limit = _check_gain_limit(value)
+        self._gain_limit = GAIN_LIMIT_RANGE.check('gain_limit', value)
 
     @property
     def dynamics(self) -> Dynamics:
@@ -462,6 +315,7 @@ class DetectionPipeline:
     def reset(self) -> None:
         """Reset the decision (debounce count and latched collision) and the observer."""
         self.detector.reset()
+        self.task_force.reset()
         if self.observer is not None:
             self.observer.reset()
 
@@ -534,13 +388,29 @@ class DetectionPipeline:
                                                    state=self.observer.state)
             else:
                 raise DimensionMismatch('q', f'(T, {self.n}) or ({self.n},)', qa.shape)
-        proj, gain = self._projector.projector_with_gain(self.task_jacobian(qa))
-        tau_n = (proj @ tau_ext[..., None])[..., 0]
+        split = self._projector.decompose(self.task_jacobian(qa))
+        tau_n = (split.projector @ tau_ext[..., None])[..., 0]
         norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
         statistic = norm if self._projector.whitening is None else \
             self._projector.statistic(tau_n)
+        task_force = (split.estimator @ tau_ext[..., None])[..., 0]
         return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
-                                gain=np.asarray(gain), statistic=statistic), state
+                                gain=np.asarray(split.gain), statistic=statistic,
+                                task_force=task_force), state
+
+    def _channels(self, t: NullSpaceTorques, scale: FloatArray,
+                  stamps_ns: ArrayLike | None) -> tuple[NDArray[np.int64], BoolArray | None]:
+        """Return each sample's channels above their limits (T,) and the second channel's."""
+        statistic = np.atleast_1d(t.statistic)
+        channels = np.where(statistic > self.detector.threshold * np.atleast_1d(scale),
+                            NULL_SPACE, 0).astype(np.int64)
+        if not self.task_force.enabled:
+            return channels, None
+        stamps = None if stamps_ns is None else np.atleast_1d(np.asarray(stamps_ns))
+        test = self.task_force.run(stamps, np.atleast_2d(t.task_force))
+        channels |= np.where(test.over_force, TASK_FORCE, 0)
+        channels |= np.where(test.over_rate, TASK_FORCE_RATE, 0)
+        return channels, test.over_force | test.over_rate
 
     def step(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
              stamp_ns: int | None = None) -> StepResult:
@@ -565,13 +435,15 @@ class DetectionPipeline:
         gain = float(t.gain)
         scale = max(1.0, gain / self._gain_limit)
         statistic = float(t.statistic)
-        collision = self.detector.update(statistic, scale)
+        channels, extra = self._channels(t, np.asarray(scale), stamp_ns)
+        collision = self.detector.update(statistic, scale, extra is not None and bool(extra[0]))
         if self.observer is not None and state is not None:
             self.observer.state = state
         return StepResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=float(t.norm), gain=gain,
                           degraded=gain > self._gain_limit,
                           threshold=self.detector.threshold * scale, collision=collision,
-                          statistic=statistic)
+                          statistic=statistic, task_force=t.task_force,
+                          channels=int(channels[0]))
 
     def process(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
                 stamps_ns: ArrayLike | None = None) -> BatchResult:
@@ -600,10 +472,42 @@ class DetectionPipeline:
             raise DimensionMismatch('q', f'(T, {self.n})', qa.shape)
         t, state = self._torques(qa, dq, effort, stamps_ns)
         scale = np.maximum(1.0, t.gain / self._gain_limit)
-        collision = self.detector.run(t.statistic, scale)
+        channels, extra = self._channels(t, scale, stamps_ns)
+        collision = self.detector.run(t.statistic, scale, extra)
         if self.observer is not None and state is not None:
             self.observer.state = state
         return BatchResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=t.norm, gain=t.gain,
                            degraded=t.gain > self._gain_limit,
                            threshold=self.detector.threshold * scale, collision=collision,
-                           statistic=t.statistic)
+                           statistic=t.statistic, task_force=t.task_force, channels=channels)
+
+    # -- after a detection ---------------------------------------------------------------
+    def contact_covariance(self) -> FloatArray:
+        """Return the torque noise covariance the isolation weighs joints by [N²·m²].
+
+        The whitened statistic's ``noise_covariance``; without one, independent joints with
+        the standard deviation ``threshold / sqrt(n)`` (a torque of the threshold's norm spread
+        evenly over the joints).
+        """
+        sigma = self._projector.noise_covariance
+        if sigma is not None:
+            return sigma
+        return np.eye(self.n) * (self.detector.threshold ** 2 / self.n)
+
+    def isolate(self, q: ArrayLike, tau_ext: ArrayLike,
+                task_force_before: ArrayLike | None = None) -> Contact:
+        """Return the link hit, the force and the point (:mod:`~.isolation`) for one sample.
+
+        Args:
+            q: joint positions [rad], (n,), model order.
+            tau_ext: the sample's ``tau_ext`` [N·m], (n,) (the step's, or the batch's).
+            task_force_before: the tool force estimate of the last sample before the
+                detection, (m,), whose torque is not the contact's; None: no tool force.
+        """
+        if self._isolator is None:
+            self._isolator = ContactIsolator(self.model)
+        tau = np.asarray(tau_ext, dtype=float).reshape(-1)
+        if task_force_before is not None:
+            x = self._projector.decompose(self.task_jacobian(q)).task_torques
+            tau = tau - x @ np.asarray(task_force_before, dtype=float)
+        return self._isolator.isolate(q, tau, self.contact_covariance())

@@ -59,6 +59,7 @@ from ..exceptions import DimensionMismatch, InvalidValue, NoStaticRedundancy
 __all__ = [
     'PROJECTIONS',
     'Conditioning',
+    'Decomposition',
     'NullSpaceProjector',
     'Projection',
     'conditioning',
@@ -157,6 +158,26 @@ class Conditioning:
     gain: FloatArray
 
 
+@dataclass(frozen=True)
+class Decomposition:
+    r"""A torque's split into tool force along the task and the rest, at one or more postures.
+
+    :math:`\tau = X \hat x + \tau_n` with :math:`\hat x = Z \tau` and
+    :math:`\tau_n = P \tau`, :math:`P = E - X Z`.
+
+    Attributes:
+        projector: ``P`` (..., n, n).
+        gain: its noise gain ``||P||_2`` (...).
+        task_torques: ``X = J^T V`` (..., n, m): the joint torques of unit tool forces.
+        estimator: ``Z`` (..., m, n): the tool force's estimate from a torque.
+    """
+
+    projector: FloatArray
+    gain: FloatArray
+    task_torques: FloatArray
+    estimator: FloatArray
+
+
 class NullSpaceProjector:
     r"""The null-space projection for a fixed task space, applied to any Jacobian.
 
@@ -194,6 +215,7 @@ class NullSpaceProjector:
         self.projection: Projection = projection
         self.whitening, self._colouring = self._whitening(noise_covariance)
         self._metric_inverse = np.zeros((0, 0))
+        self._estimate_rows: FloatArray | None = None
         if directions is None:
             self.metric: FloatArray | None = None
             self.directions: FloatArray | None = None
@@ -205,6 +227,7 @@ class NullSpaceProjector:
             self.directions = v
             m = v.shape[1]
             self._metric_inverse = np.linalg.inv(v.T @ v)  # G^-1, (m, m)
+            self._estimate_rows = self._metric_inverse @ v.T  # G^-1 V^T, (m, o)
         if m >= self.joints:
             raise NoStaticRedundancy(m, self.joints)
         self.task_rank = m
@@ -284,35 +307,38 @@ class NullSpaceProjector:
 
     def _task_torque_map(self, jac: FloatArray) -> FloatArray:
         """Return the map ``A = E - P`` from a torque to its task part, shape (..., n, n)."""
-        if self.projection != 'paper':
-            return self._least_squares_map(jac)
-        return self._task_map(jac)[0]
+        return self._maps(jac)[0]
 
     def _task_torques(self, jac: FloatArray) -> FloatArray:
         """Return ``X = J^T V`` (..., n, m), or ``J^T`` for the full task space."""
         jac_t = np.swapaxes(jac, -1, -2)
         return jac_t if self.directions is None else jac_t @ self.directions
 
-    def _least_squares_map(self, jac: FloatArray) -> FloatArray:
-        r"""Return :math:`A = L X_w X_w^+ L^{-1}` with :math:`X_w = L^{-1} X` (..., n, n).
+    def _maps(self, jac: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
+                                              FloatArray | None, BoolArray | None]:
+        r"""Return ``A = X Z``, ``X`` (..., n, m), ``Z`` (..., m, n), ``(J^T)^+`` and its mask.
 
-        ``L`` is the identity for ``'orthogonal'``. The pseudo-inverse drops directions of
-        :math:`X_w` below :data:`TASK_RCOND` of its largest singular value.
+        ``Z`` maps a torque to the estimate :math:`\hat x = Z \tau` of the tool force along
+        ``V``, and :math:`\tau_n = \tau - X \hat x`:
+
+        - ``paper``: :math:`Z = G^{-1} V^T (J^+)^T` (``(J^+)^T`` and the mask of the samples
+          that took the LU inverse are returned too, for the gain);
+        - ``orthogonal`` and ``whitened``: :math:`Z = X_w^+ L^{-1}` with
+          :math:`X_w = L^{-1} X` (``L`` the identity for ``orthogonal``); the pseudo-inverse
+          drops directions of :math:`X_w` below :data:`TASK_RCOND` of its largest singular
+          value.
         """
         x = self._task_torques(jac)
-        if self.whitening is not None:
-            x = self.whitening @ x
-        task = x @ np.linalg.pinv(x, rcond=TASK_RCOND)
-        if self.whitening is None or self._colouring is None:
-            return np.asarray(task)
-        return np.asarray(self._colouring @ task @ self.whitening)
-
-    def _task_map(self, jac: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray | None]:
-        """Return ``A = J^T W (J^+)^T`` (..., n, n), ``(J^T)^+`` (..., o, n) and its mask."""
+        if self.projection != 'paper':
+            weighted = x if self.whitening is None else self.whitening @ x
+            estimate = np.linalg.pinv(weighted, rcond=TASK_RCOND)
+            if self.whitening is not None:
+                estimate = estimate @ self.whitening
+            return np.asarray(x @ estimate), x, np.asarray(estimate), None, None
         jac_t = np.swapaxes(jac, -1, -2)
         pinv_t, regular = self._pseudo_inverse_t(jac_t)  # (J^T)^+ = (J^+)^T, (..., o, n)
-        mapped = pinv_t if self.metric is None else self.metric @ pinv_t
-        return jac_t @ mapped, pinv_t, regular
+        estimate = pinv_t if self._estimate_rows is None else self._estimate_rows @ pinv_t
+        return x @ estimate, x, estimate, pinv_t, regular
 
     def projector(self, jacobian: ArrayLike) -> FloatArray:
         """Return ``P = E - J^T W (J^+)^T`` for one Jacobian (o, n) or a batch (..., o, n)."""
@@ -343,15 +369,32 @@ class NullSpaceProjector:
         Raises:
             DimensionMismatch, InvalidValue: a bad Jacobian.
         """
+        split = self.decompose(jacobian)
+        return split.projector, split.gain
+
+    def decompose(self, jacobian: ArrayLike) -> Decomposition:
+        """Return the :class:`Decomposition` at ``jacobian`` (o, n) or a batch (..., o, n).
+
+        ``projector`` and ``gain`` are :meth:`projector_with_gain`'s; ``task_torques`` and
+        ``estimator`` give the tool force along ``V`` (:meth:`task_force`).
+
+        Raises:
+            DimensionMismatch, InvalidValue: a bad Jacobian.
+        """
         jac = self._check_jacobian(jacobian)
+        task, x, estimate, pinv_t, regular = self._maps(jac)
+        proj = self._eye - task
+        return Decomposition(proj, self._gain(jac, proj, pinv_t, regular), x, estimate)
+
+    def _gain(self, jac: FloatArray, proj: FloatArray, pinv_t: FloatArray | None,
+              regular: BoolArray | None) -> FloatArray:
+        """Return ``||P||_2`` per sample (see :meth:`projector_with_gain`)."""
         if self.projection != 'paper':
             # Orthogonal (in whitened coordinates for 'whitened'): the gain is 1 everywhere.
-            proj = self._eye - self._least_squares_map(jac)
-            return proj, np.ones(jac.shape[:-2])
-        task, pinv_t, regular = self._task_map(jac)
-        proj = self._eye - task
+            return np.ones(jac.shape[:-2])
+        assert pinv_t is not None
         if regular is None:
-            return proj, np.asarray(np.linalg.svd(proj, compute_uv=False)[..., 0])
+            return np.asarray(np.linalg.svd(proj, compute_uv=False)[..., 0])
         gain = np.empty(regular.shape)
         if self.directions is None or self.metric is None:
             gain[...] = 1.0
@@ -359,7 +402,7 @@ class NullSpaceProjector:
             gain[...] = self._oblique_gain(jac, pinv_t)
         if not np.all(regular):
             gain[~regular] = np.linalg.svd(proj[~regular], compute_uv=False)[..., 0]
-        return proj, gain
+        return gain
 
     def _oblique_gain(self, jac: FloatArray, pinv_t: FloatArray) -> FloatArray:
         r"""Return :math:`\|J^T W (J^+)^T\|_2` [-] of regular samples (see :meth:`gain`)."""
@@ -414,6 +457,43 @@ class NullSpaceProjector:
         _finite('tau', t)
         task = self._task_torque_map(jac) @ t[..., None]
         return t - task[..., 0]
+
+    def task_force(self, jacobian: ArrayLike, tau: ArrayLike) -> FloatArray:
+        r"""Return the tool force along ``V`` that the projection removes, :math:`\hat x`.
+
+        ``tau = X x_hat + tau_n``: the coefficients of the task directions' columns, shape
+        (..., m) (for unit directions: the force [N] or moment [N·m] along each), or for the
+        full task space the whole wrench (..., o) at the TCP. With ``'whitened'`` the
+        generalised least-squares estimate; the wrench is :meth:`task_wrench`.
+        """
+        split = self.decompose(jacobian)
+        t = np.asarray(tau, dtype=float)
+        if t.ndim < 1 or t.shape[-1] != self.joints:
+            raise DimensionMismatch('tau', f'(..., {self.joints})', t.shape)
+        _finite('tau', t)
+        return np.asarray((split.estimator @ t[..., None])[..., 0])
+
+    def task_wrench(self, task_force: ArrayLike) -> FloatArray:
+        """Return the wrench ``V x_hat`` (..., o) at the TCP of :meth:`task_force`'s ``x_hat``."""
+        x = np.asarray(task_force, dtype=float)
+        if self.directions is None:
+            return x
+        return np.asarray(x @ self.directions.T)
+
+    def task_force_covariance(self, estimator: ArrayLike) -> FloatArray | None:
+        r"""Return the covariance of :math:`\hat x` (..., m, m), :math:`Z \Sigma Z^T`, or None.
+
+        Known only with a noise covariance (``'whitened'``): there it is the generalised
+        least-squares covariance :math:`(X^T \Sigma^{-1} X)^{-1}`.
+
+        Args:
+            estimator: ``Z`` of :meth:`decompose` (..., m, n).
+        """
+        sigma = self.noise_covariance
+        if sigma is None:
+            return None
+        z = np.asarray(estimator, dtype=float)
+        return np.asarray(z @ sigma @ np.swapaxes(z, -1, -2))
 
     def conditioning(self, jacobian: ArrayLike) -> Conditioning:
         """Return the :class:`Conditioning` of ``J`` and of the projector it gives."""

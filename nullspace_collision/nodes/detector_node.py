@@ -13,6 +13,14 @@ every valid message, publishes with the message's ``header.stamp``:
   the input's ``header``, level OK, ERROR (collision) or STALE (fail-safe), for consumers that
   pair decisions with samples (published while it has a subscriber; see
   :class:`~nullspace_collision.nodes.processing.DetectorOutputs`);
+- ``~/task_force`` (geometry_msgs/WrenchStamped), only while subscribed: the tool force
+  along the task directions that the projection removed, the wrench ``V x_hat`` at the TCP in
+  the task directions' axes (``frame_id`` the base link, or ``tip_frame`` for
+  ``task_frame: tool``), with the input's stamp;
+- ``~/contact`` (geometry_msgs/WrenchStamped) and ``~/contact_point``
+  (geometry_msgs/PointStamped), on every sample a channel fires: the link hit
+  (``frame_id``), the contact force and the fitted point (see
+  :class:`~nullspace_collision.nodes.processing.ContactOutputs`);
 - ``~/test_statistic`` (std_msgs/Float64), only with ``statistic: whitened``: the whitened
   statistic the threshold applies to (dimensionless);
 
@@ -82,13 +90,12 @@ from std_srvs.srv import Trigger
 
 from ..config import DetectorConfig, build_pipeline
 from ..core.detector import DetectionPipeline, StepResult
-from ..core.nullspace import NullSpaceProjector
 from ..exceptions import NullspaceCollisionError
 from .conversions import PLAUSIBILITY_FACTOR, POSITION_MARGIN, InputBounds, JointStateReader
 from .detector_status import DetectorDiagnostics
 from .input_health import WARN_HOLD, InputEvents, InputHealth
 from .parameters import declare_detector_parameters, live_changes, read_detector_config
-from .processing import OUTPUT_DEPTH, DetectorOutputs, SampleProcessor
+from .processing import OUTPUT_DEPTH, ContactOutputs, DetectorOutputs, SampleProcessor
 from .spinning import run_node
 from .startup import init_ros, params_file_problem
 
@@ -181,9 +188,12 @@ class DetectorNode(Node):
         self._health = InputHealth(time.monotonic())
         self._outputs = DetectorOutputs(self, pipeline.joint_names,
                                         whitened=pipeline.projector.whitening is not None)
+        self._set_task_frame(pipeline)
+        self._contacts = ContactOutputs(self)
         self._processor = SampleProcessor(
             config, pipeline, JointStateReader(pipeline.joint_names, self._bounds),
-            self._health, self._outputs, self.get_logger(), self._internal_error)
+            self._health, self._outputs, self.get_logger(), self._internal_error,
+            self._contacts)
         self._diagnostics = DetectorDiagnostics(self._processor, self._bounds,
                                                 lambda: self._outputs.fail_safe_sent)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_DEPTH)
@@ -199,6 +209,14 @@ class DetectorNode(Node):
         self._watchdog = self.create_timer(self._watchdog_period(), self._on_watchdog,
                                            clock=steady)
         self._log_start(config)
+
+    def _set_task_frame(self, pipeline: DetectionPipeline) -> None:
+        """Tell ``~/task_force`` its frame (the task directions' axes) and wrench map."""
+        frames = pipeline.model.model.frames
+        base = frames[1].name if len(frames) > 1 else frames[0].name
+        self._outputs.task_frame = pipeline.model.tip_frame if pipeline.task_frame == 'tool' \
+            else base
+        self._outputs.task_wrench = pipeline.projector.task_wrench
 
     def _log_start(self, config: DetectorConfig) -> None:
         self.get_logger().info(
@@ -386,9 +404,12 @@ class DetectorNode(Node):
         pipeline, old = self.pipeline, self.config
         try:
             config = old.with_changes(changes)
-            projector = None
             if 'task_directions' in changes:
-                projector = NullSpaceProjector(6, pipeline.n, config.directions)
+                pipeline.set_directions(config.directions)  # the old ones stay on failure
+            if 'max_task_force' in changes or 'max_task_force_rate' in changes \
+                    or 'task_directions' in changes:
+                pipeline.task_force.set_limits(config.max_task_force,
+                                               config.max_task_force_rate)
         except NullspaceCollisionError as err:
             return SetParametersResult(successful=False, reason=f'{err}; kept the old value')
         detector = pipeline.detector
@@ -396,8 +417,8 @@ class DetectorNode(Node):
         detector.debounce_samples = config.debounce_samples
         detector.latch = config.latch
         pipeline.gain_limit = config.gain_limit
-        if projector is not None:
-            pipeline.projector = projector
+        if 'task_directions' in changes:
+            self._set_task_frame(pipeline)
         self._processor.config = config
         if config.stale_timeout != old.stale_timeout:
             if pipeline.observer is not None:

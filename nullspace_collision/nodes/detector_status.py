@@ -18,9 +18,11 @@ from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
+import numpy as np
 
 from ..config import DetectorConfig
 from ..core.detector import DetectionPipeline
+from ..core.task_force import channel_text
 from .conversions import InputBounds
 from .diagnostics import ERROR, OK, WARN, DiagnosticTask, TaskStatus, fmt, run_tasks, yes_no
 from .input_health import InputHealth
@@ -60,7 +62,7 @@ class DetectorDiagnostics:
     def tasks(self) -> list[DiagnosticTask]:
         """Return the tasks in the order they report."""
         return [self.decision, self.input_validity, self.freshness, self.conditioning,
-                self.input_rate, self.input_stream, self.processing]
+                self.task_force, self.input_rate, self.input_stream, self.processing]
 
     def status(self, name: str, now: float) -> DiagnosticStatus:
         """Return the DiagnosticStatus of all tasks at ``now`` [s, monotonic]."""
@@ -84,7 +86,9 @@ class DetectorDiagnostics:
         stat.add('collision', yes_no(collision))
         stat.add('latched', yes_no(self._pipeline.detector.state.latched))
         if result is not None and result.collision:
-            stat.summary(OK, f'collision (||tau_n|| {result.norm:.3f} N·m)')
+            named = channel_text(result.channels)
+            stat.summary(OK, f'collision (||tau_n|| {result.norm:.3f} N·m'
+                         + (f'; {named})' if named else ')'))
         else:
             stat.summary(OK, 'no collision')
 
@@ -138,6 +142,30 @@ class DetectorDiagnostics:
             stat.add('observer restarts', str(observer.state.restarts))
             stat.add('observer model', observer.model.source)
             stat.add('current delay [ms]', f'{observer.delay * 1e3:.2f}')
+
+    def task_force(self, stat: TaskStatus) -> None:
+        """The tool force estimate, its uncertainty, the second channel and the last contact."""
+        processor, cfg = self._processor, self._config
+        result, pipeline = processor.last_result, self._pipeline
+        force = std = channels = ''
+        if result is not None:
+            force = ', '.join(f'{v:.3f}' for v in result.task_force)
+            channels = channel_text(result.channels) or 'none'
+            if processor.last_q is not None:
+                projector = pipeline.projector
+                split = projector.decompose(pipeline.task_jacobian(processor.last_q))
+                cov = projector.task_force_covariance(split.estimator)
+                std = 'unknown (needs noise_covariance)' if cov is None else \
+                    ', '.join(f'{v:.3f}' for v in np.sqrt(np.diag(cov)))
+        stat.add('task force', force)
+        stat.add('task force std', std)
+        stat.add('last channels', channels)
+        stat.add('max_task_force', str(list(cfg.max_task_force)))
+        stat.add('max_task_force_rate [N/s]', str(list(cfg.max_task_force_rate)))
+        contacts = processor.contacts
+        last = None if contacts is None else contacts.last
+        stat.add('contacts published', str(0 if contacts is None else contacts.sent))
+        stat.add('last contact', '' if last is None else f'{last.link}, {last.magnitude:.1f} N')
 
     def input_rate(self, stat: TaskStatus) -> None:
         """WARN while the input rate is below ``min_rate``."""

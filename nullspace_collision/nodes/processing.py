@@ -21,6 +21,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, WrenchStamped
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -29,6 +30,8 @@ from std_msgs.msg import Bool, Float64
 from ..config import DetectorConfig
 from ..core.compensation import VelocityEstimator
 from ..core.detector import DetectionPipeline, StepResult
+from ..core.isolation import Contact
+from ..core.task_force import channel_text
 from ..exceptions import NullspaceCollisionError
 from .conversions import JointSample, JointStateReader, JointStateWriter
 from .input_health import InputHealth
@@ -37,6 +40,7 @@ __all__ = [
     'FAIL_SAFE_NO_SAMPLE',
     'FAIL_SAFE_SAMPLE',
     'OUTPUT_DEPTH',
+    'ContactOutputs',
     'DetectorOutputs',
     'LatencyStats',
     'SampleProcessor',
@@ -127,6 +131,12 @@ class DetectorOutputs:
                                              OUTPUT_DEPTH)
         self.statistic = node.create_publisher(Float64, '~/test_statistic', OUTPUT_DEPTH) \
             if whitened else None
+        self.task_force = node.create_publisher(WrenchStamped, '~/task_force', OUTPUT_DEPTH)
+        self._wrench = WrenchStamped()
+        self._task_force_wanted = False
+        #: the frame of ``~/task_force`` (the task directions' axes) and the map x_hat -> wrench.
+        self.task_frame = ''
+        self.task_wrench: Callable[[np.ndarray], np.ndarray] | None = None
         self._statistic = Float64()
         self._tau_n = JointStateWriter(joint_names)
         self._tau_ext = JointStateWriter(joint_names)
@@ -142,9 +152,11 @@ class DetectorOutputs:
     def refresh(self) -> None:
         """Look whether ``~/collision_stamped`` has a subscriber (once per batch)."""
         self._stamped_wanted = self.stamped.get_subscription_count() > 0
+        self._task_force_wanted = self.task_force.get_subscription_count() > 0
 
     def publish(self, msg: JointState, collision: bool, norm: float, tau_n: np.ndarray,
-                tau_ext: np.ndarray, fail_safe: bool = False, statistic: float = 0.0) -> None:
+                tau_ext: np.ndarray, fail_safe: bool = False, statistic: float = 0.0,
+                task_force: np.ndarray | None = None, channels: int = 0) -> None:
         """Publish one result, stamped and framed as the input ``msg``.
 
         Args:
@@ -156,6 +168,8 @@ class DetectorOutputs:
             fail_safe: the input was stale when ``msg`` came: publish a collision whatever
                 the decision.
             statistic: what the threshold applied to (published with the whitened one).
+            task_force: the tool force estimate x_hat (``~/task_force``, while subscribed).
+            channels: the channels above their limits (named in ``~/collision_stamped``).
         """
         stamp = msg.header.stamp
         frame = msg.header.frame_id
@@ -168,12 +182,22 @@ class DetectorOutputs:
             self.statistic.publish(self._statistic)
         self.tau_n.publish(self._tau_n.fill(stamp, tau_n, frame))
         self.tau_ext.publish(self._tau_ext.fill(stamp, tau_ext, frame))
+        if self._task_force_wanted and task_force is not None and self.task_wrench is not None:
+            wrench = self.task_wrench(task_force)
+            out = self._wrench
+            out.header.stamp, out.header.frame_id = stamp, self.task_frame
+            force, moment = out.wrench.force, out.wrench.torque
+            force.x, force.y, force.z = float(wrench[0]), float(wrench[1]), float(wrench[2])
+            moment.x, moment.y, moment.z = float(wrench[3]), float(wrench[4]), float(wrench[5])
+            self.task_force.publish(out)
         if self._stamped_wanted:
             if fail_safe:
                 self._status.level, self._status.message = DiagnosticStatus.STALE, \
                     FAIL_SAFE_SAMPLE
             elif collision:
-                self._status.level, self._status.message = DiagnosticStatus.ERROR, COLLISION
+                named = channel_text(channels)
+                self._status.level = DiagnosticStatus.ERROR
+                self._status.message = f'{COLLISION} ({named})' if named else COLLISION
             else:
                 self._status.level, self._status.message = DiagnosticStatus.OK, NO_COLLISION
             header = self._stamped.header
@@ -192,6 +216,44 @@ class DetectorOutputs:
             header = self._stamped.header
             header.stamp, header.frame_id = self._clock.now().to_msg(), ''
             self.stamped.publish(self._stamped)
+
+
+class ContactOutputs:
+    """``~/contact`` and ``~/contact_point``: the isolated contact of a detection.
+
+    ``~/contact`` (geometry_msgs/WrenchStamped): ``header.frame_id`` the link hit, the wrench
+    of the contact force about that link's origin in its axes (force ``f``, torque
+    ``p x f``); ``~/contact_point`` (geometry_msgs/PointStamped): the fitted point ``p`` in
+    the same frame. Both carry the input's stamp and are published for every sample on which
+    a channel is above its limit (not for a latched decision alone).
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.contact = node.create_publisher(WrenchStamped, '~/contact', OUTPUT_DEPTH)
+        self.point = node.create_publisher(PointStamped, '~/contact_point', OUTPUT_DEPTH)
+        self._wrench = WrenchStamped()
+        self._point = PointStamped()
+        #: the last contact isolated, or None.
+        self.last: Contact | None = None
+        #: contacts published.
+        self.sent = 0
+
+    def publish(self, msg: JointState, contact: Contact) -> None:
+        """Publish ``contact`` with ``msg``'s stamp."""
+        force = contact.rotation.T @ contact.force
+        moment = np.cross(contact.point_local, force)
+        out = self._wrench
+        out.header.stamp, out.header.frame_id = msg.header.stamp, contact.link
+        f, m = out.wrench.force, out.wrench.torque
+        f.x, f.y, f.z = (float(v) for v in force)
+        m.x, m.y, m.z = (float(v) for v in moment)
+        self.contact.publish(out)
+        point = self._point
+        point.header = out.header
+        point.point.x, point.point.y, point.point.z = (float(v) for v in contact.point_local)
+        self.point.publish(point)
+        self.last = contact
+        self.sent += 1
 
 
 class SampleProcessor:
@@ -213,11 +275,17 @@ class SampleProcessor:
 
     def __init__(self, config: DetectorConfig, pipeline: DetectionPipeline,
                  reader: JointStateReader, health: InputHealth, outputs: DetectorOutputs,
-                 logger: Any, internal_error: Callable[[str, Exception], None]) -> None:
+                 logger: Any, internal_error: Callable[[str, Exception], None],
+                 contacts: ContactOutputs | None = None) -> None:
         self.config = config
         self.pipeline = pipeline
         self.health = health
         self.outputs = outputs
+        self.contacts = contacts
+        #: the tool force estimate of the last sample on which no channel fired.
+        self.task_force_before: np.ndarray | None = None
+        #: the last valid sample's positions (model order), or None.
+        self.last_q: np.ndarray | None = None
         self.latency = LatencyStats()
         self.velocity_estimator = VelocityEstimator(pipeline.n, VELOCITY_TIME_CONSTANT)
         #: where the last sample's velocity came from, for the diagnostics.
@@ -239,6 +307,7 @@ class SampleProcessor:
         self.pipeline.reset()
         self.velocity_estimator.reset()
         self.last_result = None
+        self.task_force_before = None
 
     def take(self, batch: Sequence[tuple[JointState, Any]], now: float) -> None:
         """Check, process and publish ``batch`` (message, rmw info) in order; never raises.
@@ -332,9 +401,25 @@ class SampleProcessor:
                 self._internal_error('a joint_states message', err)
             return False
         self.outputs.publish(msg, result.collision, result.norm, result.tau_n, result.tau_ext,
-                             fail_safe, result.statistic)
+                             fail_safe, result.statistic, result.task_force, result.channels)
+        self._after_decision(msg, sample.q, result)
         self.last_result = result
+        self.last_q = sample.q
         return True
+
+    def _after_decision(self, msg: JointState, q: np.ndarray, result: StepResult) -> None:
+        """Isolate and publish the contact of a sample on which a channel fired."""
+        if not result.channels:
+            self.task_force_before = result.task_force
+            return
+        if self.contacts is None:
+            return
+        try:
+            contact = self.pipeline.isolate(q, result.tau_ext, self.task_force_before)
+        except Exception as err:  # the decision is out; a failed isolation must not stop it
+            self._internal_error('the contact isolation', err)
+            return
+        self.contacts.publish(msg, contact)
 
     def _process(self, run: Run, fail_safe: bool) -> bool:
         try:
@@ -344,14 +429,15 @@ class SampleProcessor:
                 np.array([s.stamp_ns for _, s, _ in run], dtype=np.int64))
         except Exception:  # the caller retries one sample at a time
             return False
-        for k, (msg, _, _) in enumerate(run):
+        for k, (msg, sample, _) in enumerate(run):
             self.outputs.publish(msg, bool(batch.collision[k]), float(batch.norm[k]),
                                  batch.tau_n[k], batch.tau_ext[k], fail_safe,
-                                 float(batch.statistic[k]))
-        last = len(run) - 1
-        self.last_result = StepResult(
-            tau_ext=batch.tau_ext[last], tau_n=batch.tau_n[last], norm=float(batch.norm[last]),
-            gain=float(batch.gain[last]), degraded=bool(batch.degraded[last]),
-            threshold=float(batch.threshold[last]), collision=bool(batch.collision[last]),
-            statistic=float(batch.statistic[last]))
+                                 float(batch.statistic[k]), batch.task_force[k],
+                                 int(batch.channels[k]))
+            if batch.channels[k] or self.task_force_before is None or k == len(run) - 1:
+                self._after_decision(msg, sample.q, batch.step(k))
+            else:
+                self.task_force_before = batch.task_force[k]
+        self.last_q = run[-1][1].q
+        self.last_result = batch.step(len(run) - 1)
         return True

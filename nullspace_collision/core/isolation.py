@@ -1,0 +1,200 @@
+# SPDX-License-Identifier: BSD-3-Clause
+r"""Which link was hit, and how hard, from the contact's joint torque.
+
+A force :math:`f` at a point :math:`p` of link ``k`` gives the joint torque
+:math:`\tau_c = J_p^T f`, and the point Jacobian :math:`J_p` (3 × n) has zero columns for
+every joint distal to ``k`` (they do not move the point): the joints after the hit link carry
+no contact torque. :class:`ContactIsolator` finds the hit link as the last joint whose contact
+torque is significant, and then the force by a point-force fit on that link:
+
+1. *The link.* For each hypothesis "link k", the distal joints ``S = {k+1 .. n}`` must carry
+   noise only: :math:`d_k^2 = \tau_{c,S}^T \Sigma_{SS}^{-1} \tau_{c,S}` is then
+   :math:`\chi^2` with :math:`|S|` degrees of freedom. The hit link is the most proximal
+   hypothesis that passes the test at level :data:`ISOLATION_LEVEL` (the last link always
+   passes).
+2. *The force.* On that link, at each candidate point ``c`` (from the model alone, any URDF:
+   the midpoints between the joint's origin and the link's centre of mass, the centre of mass,
+   and the midpoint to the next joint's origin or the TCP),
+   :math:`\min_f \|W(\tau_c - J_c^T f)\|`; the candidate with the smallest residual gives
+   the point and the force (``W`` the whitening of :math:`\Sigma`).
+
+The contact torque is the compensated torque less the tool force that acted before the
+contact (the caller's :math:`X \hat x` of the last sample before the detection), so a press
+in progress is not taken for a contact. Without a noise covariance the joints' noise is taken
+as independent, of a standard deviation the caller gives (the node: the threshold over
+:math:`\sqrt n`).
+
+Identifiable and not. A force slides along its line of action without changing the torque,
+so the point is known only up to that line; and on the hit link many points reproduce the
+torque of the proximal joints, each with another force, so the force's magnitude depends on
+the candidate (the benchmark reports the error). A contact whose torque on the hit link's own
+joint is within the noise is put on a more proximal link.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+import pinocchio as pin
+from scipy.stats import chi2
+
+from ..arrays import FloatArray
+from ..exceptions import DimensionMismatch
+from .model import RobotModel, skew
+
+__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator']
+
+#: The probability that noise alone fails a true hypothesis "link k" (step 1).
+ISOLATION_LEVEL = 1e-3
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The isolated contact of one sample.
+
+    Attributes:
+        link: the URDF link hit.
+        joint: the model index of the joint that moves it (0-based).
+        point: the fitted point, in the base frame [m], (3,).
+        point_local: the same point in the link's frame [m], (3,).
+        force: the contact force, base-aligned axes [N], (3,).
+        residual: the point-force fit's whitened residual norm [-].
+        rotation: the link frame's orientation in the base frame, (3, 3).
+    """
+
+    link: str
+    joint: int
+    point: FloatArray
+    point_local: FloatArray
+    force: FloatArray
+    residual: float
+    rotation: FloatArray
+
+    @property
+    def magnitude(self) -> float:
+        """``|force|`` [N]."""
+        return float(np.linalg.norm(self.force))
+
+
+def _link_frames(model: pin.Model) -> dict[int, int]:
+    """Return the first BODY frame of every joint (joint id -> frame id)."""
+    out: dict[int, int] = {}
+    for fid, frame in enumerate(model.frames):
+        if frame.type == pin.FrameType.BODY and frame.parentJoint not in out:
+            out[int(frame.parentJoint)] = fid
+    return out
+
+
+class ContactIsolator:
+    """The point-force fit of the module docstring on one model.
+
+    Args:
+        model: the arm (its TCP ends the last link's candidates).
+    """
+
+    def __init__(self, model: RobotModel) -> None:
+        self.model = model
+        pm = model.model
+        self._data = pm.createData()
+        bodies = _link_frames(pm)
+        joints: list[int] = []
+        points: list[FloatArray] = []
+        for j in range(1, pm.njoints):
+            origin = np.zeros(3)
+            com = np.asarray(pm.inertias[j].lever, dtype=float)
+            children = [c for c in range(1, pm.njoints) if pm.parents[c] == j]
+            if children:
+                end = np.asarray(pm.jointPlacements[children[0]].translation, dtype=float)
+            else:
+                tip = pm.frames[model.frame_id(model.tip_frame)]
+                end = np.asarray(tip.placement.act(model.tcp_offset), dtype=float)
+            for point in (0.5 * (origin + com), com, 0.5 * (com + end)):
+                if not any(np.allclose(point, p) for k, p in zip(joints, points, strict=True)
+                           if k == j):
+                    joints.append(j)
+                    points.append(point)
+        self._joints = np.asarray(joints)
+        self._points = np.asarray(points)
+        self._names = {j: pm.frames[bodies[j]].name if j in bodies else pm.names[j]
+                       for j in set(joints)}
+        self._body_placement = {j: pm.frames[bodies[j]].placement if j in bodies
+                                else pin.SE3.Identity() for j in set(joints)}
+        #: chi-square quantiles at ISOLATION_LEVEL by degrees of freedom.
+        self._quantiles = [0.0] + [float(chi2.isf(ISOLATION_LEVEL, d))
+                                   for d in range(1, model.n + 1)]
+
+    @property
+    def candidates(self) -> int:
+        """The number of candidate points."""
+        return int(self._points.shape[0])
+
+    def _point_jacobians(self, q: FloatArray, rows: NDArray[np.intp]) -> tuple[FloatArray,
+                                                                              FloatArray]:
+        """Return candidates' linear Jacobians (K, 3, n) and base positions (K, 3)."""
+        pm, data = self.model.model, self._data
+        pin.computeJointJacobians(pm, data, q)
+        jac = np.empty((rows.size, 3, self.model.n))
+        where = np.empty((rows.size, 3))
+        for i, k in enumerate(rows):
+            j = int(self._joints[k])
+            placement = data.oMi[j]
+            joint_jac = pin.getJointJacobian(pm, data, j, pin.LOCAL_WORLD_ALIGNED)
+            arm = placement.rotation @ self._points[k]
+            jac[i] = joint_jac[:3] - skew(arm) @ joint_jac[3:]
+            where[i] = placement.translation + arm
+        return jac, where
+
+    def link_of(self, tau_contact: ArrayLike, covariance: ArrayLike) -> int:
+        """Return the model index of the joint whose link was hit (step 1 of the module).
+
+        Args:
+            tau_contact: the contact's joint torque [N·m], (n,).
+            covariance: the noise covariance of the torque [N²·m²], (n, n).
+        """
+        tau = np.asarray(tau_contact, dtype=float).reshape(-1)
+        sigma = np.asarray(covariance, dtype=float)
+        n = self.model.n
+        for k in range(n - 1):
+            tail = tau[k + 1:]
+            block = sigma[k + 1:, k + 1:]
+            if float(tail @ np.linalg.solve(block, tail)) <= self._quantiles[n - k - 1]:
+                return k
+        return n - 1
+
+    def isolate(self, q: ArrayLike, tau_contact: ArrayLike, covariance: ArrayLike) -> Contact:
+        """Return the :class:`Contact` that explains ``tau_contact`` at ``q``.
+
+        Args:
+            q: joint positions [rad], (n,), model order.
+            tau_contact: the contact's joint torque [N·m], (n,): the compensated torque less
+                the tool force's torque from before the contact.
+            covariance: the noise covariance of that torque [N²·m²], (n, n).
+
+        Raises:
+            DimensionMismatch: wrong shapes.
+        """
+        n = self.model.n
+        qa = np.asarray(q, dtype=float).reshape(-1)
+        tau = np.asarray(tau_contact, dtype=float).reshape(-1)
+        sigma = np.asarray(covariance, dtype=float)
+        if qa.shape != (n,) or tau.shape != (n,) or sigma.shape != (n, n):
+            raise DimensionMismatch('isolate', f'q ({n},), tau ({n},), covariance ({n}, {n})',
+                                    (qa.shape, tau.shape, sigma.shape))
+        joint = self.link_of(tau, sigma)
+        rows = np.flatnonzero(self._joints == joint + 1)
+        jac, where = self._point_jacobians(qa, rows)
+        weight = np.linalg.inv(np.linalg.cholesky(sigma))
+        wd = weight @ np.swapaxes(jac, -1, -2)  # (K, n, 3)
+        wt = weight @ tau
+        force = (np.linalg.pinv(wd) @ wt[:, None])[..., 0]
+        residual = np.linalg.norm(wt - (wd @ force[..., None])[..., 0], axis=-1)
+        best = int(np.argmin(residual))
+        j = joint + 1
+        body = self._body_placement[j]
+        local = np.asarray(body.actInv(self._points[rows[best]]), dtype=float)
+        rotation = np.asarray(self._data.oMi[j].rotation @ body.rotation, dtype=float)
+        return Contact(link=self._names[j], joint=joint, point=where[best].copy(),
+                       point_local=local, force=force[best].copy(),
+                       residual=float(residual[best]), rotation=rotation)
