@@ -244,6 +244,8 @@ class DetectionPipeline:
         self.observer = observer
         self.task_force = self._check_channel(task_force)
         self._isolator: ContactIsolator | None = None
+        #: the torque noise covariance (n, n) the isolation weighs joints by, or None.
+        self.contact_noise: FloatArray | None = None
 
     def _check_channel(self, channel: TaskForceChannel | None) -> TaskForceChannel:
         norms = self._direction_norms()
@@ -485,29 +487,31 @@ class DetectionPipeline:
     def contact_covariance(self) -> FloatArray:
         """Return the torque noise covariance the isolation weighs joints by [N²·m²].
 
-        The whitened statistic's ``noise_covariance``; without one, independent joints with
-        the standard deviation ``threshold / sqrt(n)`` (a torque of the threshold's norm spread
-        evenly over the joints).
+        :attr:`contact_noise` if set, else the whitened statistic's ``noise_covariance``;
+        without either, independent joints with the standard deviation ``threshold /
+        sqrt(n)`` (a torque of the threshold's norm spread evenly over the joints: far more
+        than the noise, so contacts are put on proximal links more often).
         """
-        sigma = self._projector.noise_covariance
+        sigma = self.contact_noise if self.contact_noise is not None else \
+            self._projector.noise_covariance
         if sigma is not None:
             return sigma
         return np.eye(self.n) * (self.detector.threshold ** 2 / self.n)
 
     def isolate(self, q: ArrayLike, tau_ext: ArrayLike,
-                task_force_before: ArrayLike | None = None) -> Contact:
+                tau_before: ArrayLike | None = None) -> Contact:
         """Return the link hit, the force and the point (:mod:`~.isolation`) for one sample.
 
         Args:
             q: joint positions [rad], (n,), model order.
             tau_ext: the sample's ``tau_ext`` [N·m], (n,) (the step's, or the batch's).
-            task_force_before: the tool force estimate of the last sample before the
-                detection, (m,), whose torque is not the contact's; None: no tool force.
+            tau_before: ``tau_ext`` of the last sample before the detection, (n,): what is
+                not the contact's (a tool press's torque, the compensation's error in that
+                posture) is subtracted; None: nothing.
         """
         if self._isolator is None:
             self._isolator = ContactIsolator(self.model)
         tau = np.asarray(tau_ext, dtype=float).reshape(-1)
-        if task_force_before is not None:
-            x = self._projector.decompose(self.task_jacobian(q)).task_torques
-            tau = tau - x @ np.asarray(task_force_before, dtype=float)
+        if tau_before is not None:
+            tau = tau - np.asarray(tau_before, dtype=float).reshape(-1)
         return self._isolator.isolate(q, tau, self.contact_covariance())

@@ -4,31 +4,29 @@ r"""Which link was hit, and how hard, from the contact's joint torque.
 A force :math:`f` at a point :math:`p` of link ``k`` gives the joint torque
 :math:`\tau_c = J_p^T f`, and the point Jacobian :math:`J_p` (3 × n) has zero columns for
 every joint distal to ``k`` (they do not move the point): the joints after the hit link carry
-no contact torque. :class:`ContactIsolator` finds the hit link as the last joint whose contact
-torque is significant, and then the force by a point-force fit on that link:
+no contact torque. :class:`ContactIsolator` fits, at each candidate point ``c`` of every link
+(from the model alone, any URDF: the midpoints between the joint's origin and the link's
+centre of mass, the centre of mass, and the midpoint to the next joint's origin or the TCP),
 
-1. *The link.* For each hypothesis "link k", the distal joints ``S = {k+1 .. n}`` must carry
-   noise only: :math:`d_k^2 = \tau_{c,S}^T \Sigma_{SS}^{-1} \tau_{c,S}` is then
-   :math:`\chi^2` with :math:`|S|` degrees of freedom. The hit link is the most proximal
-   hypothesis that passes the test at level :data:`ISOLATION_LEVEL` (the last link always
-   passes).
-2. *The force.* On that link, at each candidate point ``c`` (from the model alone, any URDF:
-   the midpoints between the joint's origin and the link's centre of mass, the centre of mass,
-   and the midpoint to the next joint's origin or the TCP),
-   :math:`\min_f \|W(\tau_c - J_c^T f)\|`; the candidate with the smallest residual gives
-   the point and the force (``W`` the whitening of :math:`\Sigma`).
+.. math:: \min_f \left\| W (\tau_c - J_c^T f) \right\|, \qquad W = L^{-1},\ \Sigma = L L^T,
 
-The contact torque is the compensated torque less the tool force that acted before the
-contact (the caller's :math:`X \hat x` of the last sample before the detection), so a press
-in progress is not taken for a contact. Without a noise covariance the joints' noise is taken
-as independent, of a standard deviation the caller gives (the node: the threshold over
-:math:`\sqrt n`).
+and names the most distal link, up to the last joint whose contact torque is significant
+(:data:`SIGNIFICANT` standard deviations), with a candidate that explains the torque
+(squared whitened residual within the :math:`\chi^2_{n-3}` quantile at
+:data:`ISOLATION_LEVEL`), at its best-fitting candidate; when no candidate explains it, the
+best fit overall. The bound matters: a point on the axes of the distal joints (the wrist
+centre of a spherical wrist) loads none of them and would explain any proximal contact. The caller's
+:math:`\tau_c` is the compensated torque less the one of the last sample before the
+detection, so that a press in progress and the compensation's error in that posture are not
+taken for the contact.
 
 Identifiable and not. A force slides along its line of action without changing the torque,
-so the point is known only up to that line; and on the hit link many points reproduce the
-torque of the proximal joints, each with another force, so the force's magnitude depends on
-the candidate (the benchmark reports the error). A contact whose torque on the hit link's own
-joint is within the noise is put on a more proximal link.
+so the point is known only up to that line; on the hit link many points reproduce the torque
+with other forces, so the magnitude depends on the candidate; and in some postures a contact
+loads only joints that a more distal link's contact could load as well (a force normal to the
+arm's plane on the elbow, with the arm stretched in that plane, loads joint 1 alone), where
+the link is not identifiable from the joint torques at all and the most distal candidate is
+named. ``bench/contact.py`` measures how often the right link is named.
 """
 
 from __future__ import annotations
@@ -46,8 +44,11 @@ from .model import RobotModel, skew
 
 __all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator']
 
-#: The probability that noise alone fails a true hypothesis "link k" (step 1).
+#: The probability that noise alone makes the right candidate fail to explain the torque.
 ISOLATION_LEVEL = 1e-3
+#: A joint's contact torque is significant beyond this many standard deviations (the
+#: two-sided normal quantile of ISOLATION_LEVEL).
+SIGNIFICANT = 3.29
 
 
 @dataclass(frozen=True)
@@ -146,30 +147,13 @@ class ContactIsolator:
             where[i] = placement.translation + arm
         return jac, where
 
-    def link_of(self, tau_contact: ArrayLike, covariance: ArrayLike) -> int:
-        """Return the model index of the joint whose link was hit (step 1 of the module).
-
-        Args:
-            tau_contact: the contact's joint torque [N·m], (n,).
-            covariance: the noise covariance of the torque [N²·m²], (n, n).
-        """
-        tau = np.asarray(tau_contact, dtype=float).reshape(-1)
-        sigma = np.asarray(covariance, dtype=float)
-        n = self.model.n
-        for k in range(n - 1):
-            tail = tau[k + 1:]
-            block = sigma[k + 1:, k + 1:]
-            if float(tail @ np.linalg.solve(block, tail)) <= self._quantiles[n - k - 1]:
-                return k
-        return n - 1
-
     def isolate(self, q: ArrayLike, tau_contact: ArrayLike, covariance: ArrayLike) -> Contact:
         """Return the :class:`Contact` that explains ``tau_contact`` at ``q``.
 
         Args:
             q: joint positions [rad], (n,), model order.
             tau_contact: the contact's joint torque [N·m], (n,): the compensated torque less
-                the tool force's torque from before the contact.
+                the one from before the contact.
             covariance: the noise covariance of that torque [N²·m²], (n, n).
 
         Raises:
@@ -182,19 +166,27 @@ class ContactIsolator:
         if qa.shape != (n,) or tau.shape != (n,) or sigma.shape != (n, n):
             raise DimensionMismatch('isolate', f'q ({n},), tau ({n},), covariance ({n}, {n})',
                                     (qa.shape, tau.shape, sigma.shape))
-        joint = self.link_of(tau, sigma)
-        rows = np.flatnonzero(self._joints == joint + 1)
-        jac, where = self._point_jacobians(qa, rows)
+        jac, where = self._point_jacobians(qa, np.arange(self.candidates))
         weight = np.linalg.inv(np.linalg.cholesky(sigma))
         wd = weight @ np.swapaxes(jac, -1, -2)  # (K, n, 3)
         wt = weight @ tau
         force = (np.linalg.pinv(wd) @ wt[:, None])[..., 0]
         residual = np.linalg.norm(wt - (wd @ force[..., None])[..., 0], axis=-1)
-        best = int(np.argmin(residual))
-        j = joint + 1
+        # A link can be hit only up to the last joint with a significant contact torque: a
+        # more distal candidate on its joints' axes (a wrist centre) would explain anything.
+        significant = np.flatnonzero(np.abs(tau) > SIGNIFICANT * np.sqrt(np.diag(sigma)))
+        last = int(significant[-1]) + 1 if significant.size else 1
+        explained = (residual ** 2 <= self._quantiles[max(n - 3, 1)]) & (self._joints <= last)
+        if np.any(explained):  # the most distal link that explains the torque
+            distal = int(self._joints[explained].max())
+            mine = np.flatnonzero(explained & (self._joints == distal))
+            best = int(mine[np.argmin(residual[mine])])
+        else:
+            best = int(np.argmin(residual))
+        j = int(self._joints[best])
         body = self._body_placement[j]
-        local = np.asarray(body.actInv(self._points[rows[best]]), dtype=float)
+        local = np.asarray(body.actInv(self._points[best]), dtype=float)
         rotation = np.asarray(self._data.oMi[j].rotation @ body.rotation, dtype=float)
-        return Contact(link=self._names[j], joint=joint, point=where[best].copy(),
+        return Contact(link=self._names[j], joint=j - 1, point=where[best].copy(),
                        point_local=local, force=force[best].copy(),
                        residual=float(residual[best]), rotation=rotation)

@@ -282,8 +282,8 @@ class SampleProcessor:
         self.health = health
         self.outputs = outputs
         self.contacts = contacts
-        #: the tool force estimate of the last sample on which no channel fired.
-        self.task_force_before: np.ndarray | None = None
+        #: ``tau_ext`` of the last sample on which no channel fired (the isolation's base).
+        self.tau_before: np.ndarray | None = None
         #: the last valid sample's positions (model order), or None.
         self.last_q: np.ndarray | None = None
         self.latency = LatencyStats()
@@ -307,7 +307,7 @@ class SampleProcessor:
         self.pipeline.reset()
         self.velocity_estimator.reset()
         self.last_result = None
-        self.task_force_before = None
+        self.tau_before = None
 
     def take(self, batch: Sequence[tuple[JointState, Any]], now: float) -> None:
         """Check, process and publish ``batch`` (message, rmw info) in order; never raises.
@@ -410,12 +410,12 @@ class SampleProcessor:
     def _after_decision(self, msg: JointState, q: np.ndarray, result: StepResult) -> None:
         """Isolate and publish the contact of a sample on which a channel fired."""
         if not result.channels:
-            self.task_force_before = result.task_force
+            self.tau_before = result.tau_ext
             return
         if self.contacts is None:
             return
         try:
-            contact = self.pipeline.isolate(q, result.tau_ext, self.task_force_before)
+            contact = self.pipeline.isolate(q, result.tau_ext, self.tau_before)
         except Exception as err:  # the decision is out; a failed isolation must not stop it
             self._internal_error('the contact isolation', err)
             return
@@ -434,10 +434,10 @@ class SampleProcessor:
                                  batch.tau_n[k], batch.tau_ext[k], fail_safe,
                                  float(batch.statistic[k]), batch.task_force[k],
                                  int(batch.channels[k]))
-            if batch.channels[k] or self.task_force_before is None or k == len(run) - 1:
+            if batch.channels[k] or k == len(run) - 1:
                 self._after_decision(msg, sample.q, batch.step(k))
             else:
-                self.task_force_before = batch.task_force[k]
+                self.tau_before = batch.tau_ext[k]
         self.last_q = run[-1][1].q
         self.last_result = batch.step(len(run) - 1)
         return True
