@@ -36,7 +36,7 @@ def pipeline(**changes: object):  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize('projection', ['paper', 'orthogonal', 'whitened'])
 def test_the_task_force_is_what_the_projection_removes(projection: str) -> None:
-    """tau = X x_hat + tau_n exactly, and a pure tool force is recovered as x_hat."""
+    """The torque is X x_hat + tau_n exactly, and a pure tool force comes back as x_hat."""
     pipe = pipeline()
     jac = pipe.model.jacobian(Q)
     v = np.array([[0.0], [2.0], [0.0], [0.0], [0.0], [0.0]])  # not unit: x is per column

@@ -15,8 +15,8 @@ and names the most distal link, up to the last joint whose contact torque is sig
 (squared whitened residual within the :math:`\chi^2_{n-3}` quantile at
 :data:`ISOLATION_LEVEL`), at its best-fitting candidate; when no candidate explains it, the
 best fit overall. The bound matters: a point on the axes of the distal joints (the wrist
-centre of a spherical wrist) loads none of them and would explain any proximal contact. The caller's
-:math:`\tau_c` is the compensated torque less the one of the last sample before the
+centre of a spherical wrist) loads none of them and would explain any proximal contact.
+The caller's :math:`\tau_c` is the compensated torque less the one of the last sample before the
 detection, so that a press in progress and the compensation's error in that posture are not
 taken for the contact.
 
