@@ -40,6 +40,7 @@ import numpy as np
 from .arrays import BoolArray, FloatArray, IntArray
 from .core.compensation import VelocityEstimator
 from .core.detector import PAPER_SAFETY_FACTOR, BatchResult, DetectionPipeline
+from .core.isolation import Contact, difference_covariance
 from .core.model import RobotModel
 from .core.runs import true_runs
 from .exceptions import BagFormatError, InvalidValue
@@ -82,6 +83,9 @@ TRUTH_TOPICS: Mapping[str, tuple[str, str]] = {
 
 #: A ground-truth force above this counts as acting [N] (the mock reports exact zeros).
 FORCE_EPSILON = 1e-6
+#: The span of the differences whose covariance weighs the isolation's joints, when the
+#: pipeline has no noise covariance: about a detection's rise time [s].
+CONTACT_NOISE_LAG = 0.1
 
 _CDR_LE = b'\x00\x01'
 
@@ -416,6 +420,10 @@ class Event:
         command: the command number there (None without ground truth).
         collision: whether a ground-truth collision overlaps (None without ground truth).
         manipulation: whether a manipulation force acts during the run (None without it).
+        channels: the channels that fired during the run, OR of their bits
+            (:mod:`~nullspace_collision.core.task_force`; 0 when not known).
+        contact: the link hit and the force, isolated at the peak (None when not asked or
+            not known).
     """
 
     start: int
@@ -431,6 +439,8 @@ class Event:
     command: int | None
     collision: bool | None
     manipulation: bool | None
+    channels: int = 0
+    contact: Contact | None = None
 
     @property
     def samples(self) -> int:
@@ -547,8 +557,8 @@ class Analysis:
 
 
 def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int = 1,
-            factor: float = PAPER_SAFETY_FACTOR,
-            threshold: float | None = None) -> Analysis:
+            factor: float = PAPER_SAFETY_FACTOR, threshold: float | None = None,
+            pipeline: DetectionPipeline | None = None) -> Analysis:
     """Return the findings of the batch engine's ``result`` over ``recording``.
 
     Args:
@@ -563,6 +573,9 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
             is calibrated as the detector applies it (the statistic over the conditioning
             guard's ``result.threshold / sigma``, see :mod:`nullspace_collision.calibration`);
             without, on the statistic itself.
+        pipeline: the pipeline the result came from: each event's contact is isolated with
+            it (:meth:`DetectionPipeline.isolate`, at the event's peak, against the torque of
+            the sample before the event); None: no isolation.
 
     Returns:
         The :class:`Analysis`.
@@ -584,7 +597,7 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
     near_collision = np.zeros(total, dtype=bool)
     for a, b in truth_runs:
         near_collision[a:min(b + grace, total)] = True
-    events = _events(recording, result, flagged, near_collision)
+    events = _events(recording, result, flagged, near_collision, pipeline)
     outcomes = _outcomes(recording, truth_runs, flagged, norm, events, grace)
     free = _collision_free(recording, result, flagged, factor, threshold)
     top = int(np.argmax(norm))
@@ -601,13 +614,22 @@ def analyze(recording: Recording, result: BatchResult, *, debounce_samples: int 
 
 
 def _events(recording: Recording, result: BatchResult, flagged: BoolArray,
-            near_collision: BoolArray) -> list[Event]:
+            near_collision: BoolArray, pipeline: DetectionPipeline | None) -> list[Event]:
     """Return the runs of flagged samples as :class:`Event` (time order)."""
     t, truth, norm = recording.t, recording.truth, np.asarray(result.norm, dtype=float)
     command, manipulation = truth.command, truth.manipulation
     events = []
+    noise = None
+    if pipeline is not None and pipeline.contact_noise is None \
+            and pipeline.projector.noise_covariance is None:
+        lag = int(round(CONTACT_NOISE_LAG * recording.rate_hz))
+        noise = difference_covariance(result.tau_ext, ~flagged & ~near_collision, lag)
     for a, b in true_runs(flagged):
         k = int(a + np.argmax(norm[a:b]))
+        contact = None
+        if pipeline is not None:
+            before = result.tau_ext[a - 1] if a > 0 else None
+            contact = pipeline.isolate(recording.q[k], result.tau_ext[k], before, noise)
         events.append(Event(
             start=int(a), stop=int(b), start_s=float(t[a]), end_s=float(t[b - 1]),
             peak_index=k, peak_s=float(t[k]), peak_norm=float(norm[k]),
@@ -616,7 +638,9 @@ def _events(recording: Recording, result: BatchResult, flagged: BoolArray,
             tau_ext=tuple(float(v) for v in result.tau_ext[k]),
             command=None if command is None else int(command[k]),
             collision=None if truth.collision is None else bool(near_collision[a:b].any()),
-            manipulation=None if manipulation is None else bool(manipulation[a:b].any())))
+            manipulation=None if manipulation is None else bool(manipulation[a:b].any()),
+            channels=int(np.bitwise_or.reduce(result.channels[a:b])) if b > a else 0,
+            contact=contact))
     return events
 
 

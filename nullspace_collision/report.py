@@ -18,6 +18,7 @@ import numpy as np
 
 from .analysis import Analysis, Recording
 from .core.detector import PAPER_SAFETY_FACTOR
+from .core.task_force import channel_text
 from .detector_setup import DetectorSetup
 
 __all__ = ['TEXT_ROWS', 'format_findings', 'summarize']
@@ -111,6 +112,11 @@ def _events(found: Analysis) -> list[dict[str, Any]]:
                          'manipulation' if e.manipulation else 'none'),
         'tau_n_nm': dict(zip(names, (_r(v, 3) for v in e.tau_n), strict=True)),
         'tau_ext_nm': dict(zip(names, (_r(v, 3) for v in e.tau_ext), strict=True)),
+        'channels': channel_text(e.channels) or None,
+        'contact': None if e.contact is None else {
+            'link': e.contact.link, 'force_n': [_r(v, 2) for v in e.contact.force],
+            'magnitude_n': _r(e.contact.magnitude, 2),
+            'point_m': [_r(v, 4) for v in e.contact.point]},
     } for k, e in enumerate(found.events)]
 
 
@@ -187,13 +193,16 @@ def _format_events(summary: dict[str, Any]) -> list[str]:
         return lines
     short = [f'{n[:1]}{n[-1]}' if n.startswith('joint') else n[:6] for n in joints]
     lines.append('     #  start [s]    end [s]  samples  peak [N·m]  at [s]   cmd  truth'
-                 '         tau_n at peak [N·m]: ' + ' '.join(f'{s:>6s}' for s in short))
+                 '         contact            tau_n at peak [N·m]: '
+                 + ' '.join(f'{s:>6s}' for s in short))
     for e in events[:TEXT_ROWS]:
         cmd = '-' if e['command'] is None else str(e['command'])
+        contact = e.get('contact')
+        where = '-' if contact is None else f"{contact['link']} {contact['magnitude_n']:.0f} N"
         lines.append(
             f"  {e['index']:4d}  {e['start_s']:9.2f}  {e['end_s']:9.2f}  {e['samples']:7d}"
             f"  {e['peak_norm_nm']:10.3f}  {e['peak_s']:6.2f}  {cmd:>4s}  "
-            f"{(e['ground_truth'] or '-'):12s}  {'':21s}"
+            f"{(e['ground_truth'] or '-'):12s}  {where:18s} {'':21s}"
             + ' '.join(f'{v:+6.2f}' for v in e['tau_n_nm'].values()))
     if len(events) > TEXT_ROWS:
         lines.append(f'  ... and {len(events) - TEXT_ROWS} more (every event is in --json)')

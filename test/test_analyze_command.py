@@ -46,6 +46,12 @@ def test_json_summary_of_the_u_cycle(capsys: pytest.CaptureFixture[str]) -> None
     event = data['events'][0]
     assert set(event['tau_n_nm']) == set(data['joints'])
     assert event['ground_truth'] == 'collision'
+    # The gauge press on link 6 at the paper's point loads no joint 6 torque: the isolation
+    # names the link of the wrist it cannot tell apart, with the force's order of magnitude.
+    longest = max(data['events'], key=lambda e: e['samples'])
+    assert longest['channels'] == 'null space'
+    assert longest['contact']['link'] in ('link5', 'link6')
+    assert 10.0 < longest['contact']['magnitude_n'] < 100.0
 
 
 def test_text_report_has_every_section(capsys: pytest.CaptureFixture[str],

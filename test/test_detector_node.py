@@ -18,6 +18,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, WrenchStamped
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -458,3 +459,52 @@ def test_the_whitened_statistic_is_published_and_decides(start: Callable) -> Non
     assert probe.collision == list(expected.statistic > 6.0)
     assert 0 < sum(probe.collision) < count
     assert proc.poll() is None
+
+
+def test_task_force_channel_and_contact_are_published(start: Callable) -> None:
+    """The task force is published as the core's, and a press beyond the envelope is a collision.
+
+    ``~/task_force`` is ``V x_hat`` with the input's stamp; a press beyond ``max_task_force`` is
+    a collision on the task-force channel, with a ``~/contact`` and its point.
+    """
+    params = ('threshold:=3.0', 'stale_timeout:=60.0', 'min_rate:=0.0',
+              'max_task_force:=[30.0]')
+    probe, proc = start(*params)
+    wrenches: list[WrenchStamped] = []
+    contacts: list[WrenchStamped] = []
+    points: list[PointStamped] = []
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    subs = [probe.node.create_subscription(WrenchStamped, '/detector/task_force',
+                                           wrenches.append, reliable),
+            probe.node.create_subscription(WrenchStamped, '/detector/contact',
+                                           contacts.append, reliable),
+            probe.node.create_subscription(PointStamped, '/detector/contact_point',
+                                           points.append, reliable)]
+    probe.spin_until(lambda: all(s.get_publisher_count() > 0 for s in subs),
+                     'the task force and contact publishers')
+    config = DetectorConfig.from_mapping({'threshold': 3.0, 'stale_timeout': 60.0,
+                                          'min_rate': 0.0, 'max_task_force': [30.0]})
+    pipe = build_pipeline(config)
+    v = np.asarray(pipe.projector.directions)[:, 0]
+    press = [0.0, 10.0, 20.0, 40.0, 40.0, 10.0]
+    effort = np.array([pipe.model.gravity(Q0) + pipe.model.jacobian(Q0).T @ v * f
+                       for f in press])
+    stamps = [1_700_000_000_000_000_000 + k * 10_000_000 for k in range(len(press))]
+    for k in range(len(press)):
+        probe.send(message(Q0, np.zeros(6), effort[k], stamps[k]))
+    probe.spin_until(lambda: len(wrenches) >= len(press) and len(contacts) >= 2
+                     and len(points) >= 2, 'the task forces and the contacts')
+    assert [stamp_to_ns(m.header.stamp) for m in wrenches] == stamps
+    assert {m.header.frame_id for m in wrenches} == {pipe.model.model.frames[1].name}
+    np.testing.assert_allclose([m.wrench.force.y for m in wrenches], press, atol=1e-6)
+    assert probe.collision == [f > 30.0 for f in press]
+    assert [stamp_to_ns(m.header.stamp) for m in contacts] == stamps[3:5]
+    assert all(m.header.frame_id.startswith('link') for m in contacts)
+    assert [m.header.frame_id for m in points] == [m.header.frame_id for m in contacts]
+    messages = [m.status[0].message for m in probe.stamped
+                if m.status[0].message != FAIL_SAFE_NO_SAMPLE]
+    assert messages[3] == 'collision (task force)'
+    probe.spin_until(lambda: any(values(s).get('contacts published') == '2'
+                                 for s in probe.diagnostics), 'diagnostics with the contacts')
+    assert proc.poll() is None
+

@@ -123,7 +123,7 @@ def analyze_bag(bag: str | Path, setup: DetectorSetup, *, topic: str | None = No
     finally:
         bar.close()
     found = analyze(recording, result, debounce_samples=cfg.debounce_samples,
-                    factor=PAPER_SAFETY_FACTOR, threshold=cfg.threshold)
+                    factor=PAPER_SAFETY_FACTOR, threshold=cfg.threshold, pipeline=pipeline)
     return recording, result, found
 
 

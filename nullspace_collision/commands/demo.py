@@ -57,7 +57,7 @@ from typing import Any, TextIO
 
 from .. import report
 from ..analysis import analyze
-from ..config import build_model
+from ..config import build_model, build_pipeline
 from ..detector_setup import DetectorSetup, detector_setup, write_ros_params
 from ..exceptions import ConfigError, InvalidValue
 from ..live_recording import LiveRecorder, LiveSample, live_inputs
@@ -439,7 +439,7 @@ def summarize(samples: Sequence[LiveSample], setup: DetectorSetup, *, expected: 
         joint_names=build_model(cfg).joint_names, threshold=cfg.threshold,
         truth_topics=TRUTH_TOPICS)
     found = analyze(recording, result, debounce_samples=cfg.debounce_samples,
-                    threshold=cfg.threshold)
+                    threshold=cfg.threshold, pipeline=build_pipeline(cfg))
     return {**out, **report.summarize(recording, found, setup), 'degraded_samples': None}
 
 

@@ -498,8 +498,8 @@ class DetectionPipeline:
             return sigma
         return np.eye(self.n) * (self.detector.threshold ** 2 / self.n)
 
-    def isolate(self, q: ArrayLike, tau_ext: ArrayLike,
-                tau_before: ArrayLike | None = None) -> Contact:
+    def isolate(self, q: ArrayLike, tau_ext: ArrayLike, tau_before: ArrayLike | None = None,
+                covariance: ArrayLike | None = None) -> Contact:
         """Return the link hit, the force and the point (:mod:`~.isolation`) for one sample.
 
         Args:
@@ -508,10 +508,13 @@ class DetectionPipeline:
             tau_before: ``tau_ext`` of the last sample before the detection, (n,): what is
                 not the contact's (a tool press's torque, the compensation's error in that
                 posture) is subtracted; None: nothing.
+            covariance: the noise covariance of that torque [N²·m²], (n, n); None:
+                :meth:`contact_covariance`.
         """
         if self._isolator is None:
             self._isolator = ContactIsolator(self.model)
         tau = np.asarray(tau_ext, dtype=float).reshape(-1)
         if tau_before is not None:
             tau = tau - np.asarray(tau_before, dtype=float).reshape(-1)
-        return self._isolator.isolate(q, tau, self.contact_covariance())
+        sigma = self.contact_covariance() if covariance is None else covariance
+        return self._isolator.isolate(q, tau, sigma)

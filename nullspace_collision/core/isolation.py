@@ -42,7 +42,7 @@ from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch
 from .model import RobotModel, skew
 
-__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator']
+__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator', 'difference_covariance']
 
 #: The probability that noise alone makes the right candidate fail to explain the torque.
 ISOLATION_LEVEL = 1e-3
@@ -77,6 +77,36 @@ class Contact:
     def magnitude(self) -> float:
         """``|force|`` [N]."""
         return float(np.linalg.norm(self.force))
+
+
+def difference_covariance(tau_ext: ArrayLike, quiet: ArrayLike, lag: int) -> FloatArray | None:
+    """Return the covariance of ``tau_ext(t) - tau_ext(t - lag)`` over quiet samples, or None.
+
+    The isolation's contact torque is such a difference (the torque at a detection less the
+    one before it), so its noise is this covariance: twice the white noise's, plus what the
+    compensation error changes by over ``lag`` samples of motion.
+
+    Args:
+        tau_ext: (T, n) compensated torques.
+        quiet: (T,) samples free of contact (both ends of a difference must be).
+        lag: the difference's span [samples], >= 1.
+
+    Returns:
+        (n, n), or None with fewer than 10 n quiet differences or a singular result.
+    """
+    tau = np.asarray(tau_ext, dtype=float)
+    ok = np.asarray(quiet, dtype=bool)
+    lag = max(int(lag), 1)
+    if tau.ndim != 2 or tau.shape[0] <= lag:
+        return None
+    both = ok[lag:] & ok[:-lag]
+    diff = (tau[lag:] - tau[:-lag])[both]
+    if diff.shape[0] < 10 * tau.shape[1]:
+        return None
+    cov = diff.T @ diff / diff.shape[0]
+    if np.linalg.eigvalsh(cov)[0] <= 1e-12 * max(float(np.trace(cov)), 1e-300):
+        return None
+    return np.asarray(cov)
 
 
 def _link_frames(model: pin.Model) -> dict[int, int]:
