@@ -47,7 +47,7 @@ import numpy as np
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.detector import DetectionPipeline
-from nullspace_collision.sim import SimRun, Simulator, load_scenario, sample_program
+from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, sample_program
 
 NAME = 'contact'
 FACTOR = 1.2
@@ -63,6 +63,17 @@ ISOLATION_LOCATIONS = ('link3_x', 'link4_x', 'link5_x', 'link6_x', 'link6_y')
 FAST = ('paper_u_cycle_fast100', 'paper_u_cycle_fast250')
 
 
+_RUNS: dict[tuple[str, str, int], SimRun] = {}
+
+
+def simulate(scenario: Scenario, seed: int) -> SimRun:
+    """Return the run of ``scenario`` with ``seed``, simulated once per benchmark."""
+    key = (scenario.name, repr(scenario.contacts), seed)  # step scenarios share a name
+    if key not in _RUNS:
+        _RUNS[key] = Simulator(scenario, seed=seed).run()
+    return _RUNS[key]
+
+
 def pipelines(threshold: float, **changes: Any) -> dict[str, DetectionPipeline]:
     """Return the static and the dynamic pipeline at ``threshold`` with ``changes``."""
     config = identified_config(threshold).with_changes(changes)
@@ -72,7 +83,7 @@ def pipelines(threshold: float, **changes: Any) -> dict[str, DetectionPipeline]:
 
 def calibrate() -> float:
     """Return 1.2 x max of the static statistic over ``free_motion`` (seed 0)."""
-    run = Simulator(load_scenario('free_motion'), seed=0).run()
+    run = simulate(load_scenario('free_motion'), 0)
     pipe = build_pipeline(identified_config())
     batch = pipe.process(run.q, run.dq, run.effort, run.stamp_ns)
     return FACTOR * float(np.max(batch.statistic / np.maximum(1.0, batch.gain / pipe.gain_limit)))
@@ -100,15 +111,14 @@ def tool_force(threshold: float, seeds: Sequence[int], fast: Sequence[str]) -> d
     cases = {'press_42N_10mm_s': gauge_variant('manipulation_only', PRESS_PEAK, TCP_GAUGE_PEAK)}
     cases.update({name: load_scenario(name) for name in fast})
     for name, scenario in cases.items():
-        sim = Simulator(scenario, seed=seeds[0])
         rows = {}
         for dyn, pipe in pipelines(threshold).items():
-            per_seed = [press_error(pipe, Simulator(scenario, seed=s).run()) for s in seeds]
+            per_seed = [press_error(pipe, simulate(scenario, s)) for s in seeds]
             rows[dyn] = {'rms_n': float(np.sqrt(np.mean([r['rms_n'] ** 2 for r in per_seed]))),
                          'bias_n': float(np.mean([r['bias_n'] for r in per_seed])),
                          'peak_truth_n': max(r['peak_truth_n'] for r in per_seed),
                          'runs': per_seed}
-        out[name] = {'scenario': sim.scenario.name, **rows}
+        out[name] = {'scenario': scenario.name, **rows}
     return out
 
 
@@ -122,7 +132,7 @@ def blind_spot(threshold: float, seeds: Sequence[int]) -> dict[str, Any]:
     link = LOCATIONS['link6_y'][0]
     point = blind_spot_point(model, q0, directions[:3, 0], BLIND_DISTANCE, link)
     force, _, _ = blind_spot_force(model, q0, link, point, directions)
-    sim = Simulator(step_events(link, point, force, BLIND_FORCES), seed=seeds[0])
+    steps = step_events(link, point, force, BLIND_FORCES)
     press = gauge_variant('manipulation_only', PRESS_PEAK, TCP_GAUGE_PEAK)
     variants = {'none': {}, 'max_task_force': {'max_task_force': [MAX_TASK_FORCE]},
                 'max_task_force_rate': {'max_task_force_rate': [MAX_TASK_FORCE_RATE]}}
@@ -134,7 +144,7 @@ def blind_spot(threshold: float, seeds: Sequence[int]) -> dict[str, Any]:
         channels: dict[str, int] = {}
         press_flagged = 0
         for seed in seeds:
-            run = Simulator(sim.scenario, seed=seed).run()
+            run = simulate(steps, seed)
             pipe.reset()
             batch = pipe.process(run.q, run.dq, run.effort, run.stamp_ns)
             for (a, b), f in zip(segments(run.collision), BLIND_FORCES, strict=True):
@@ -142,7 +152,7 @@ def blind_spot(threshold: float, seeds: Sequence[int]) -> dict[str, Any]:
                 detected[f] += int(hit.any())
                 for c in np.unique(batch.channels[a:b + 20]):
                     channels[str(int(c))] = channels.get(str(int(c)), 0) + 1
-            prun = Simulator(press, seed=seed).run()
+            prun = simulate(press, seed)
             pipe.reset()
             pbatch = pipe.process(prun.q, prun.dq, prun.effort, prun.stamp_ns)
             press_flagged += int(pbatch.collision.any())
@@ -157,21 +167,21 @@ def isolation(threshold: float, seeds: Sequence[int],
               locations: Sequence[str]) -> dict[str, Any]:
     """Return the isolation's link rate and force error on 20 N steps at ``locations``."""
     pipe = build_pipeline(identified_config(threshold))
-    free = Simulator(load_scenario('free_motion'), seed=0).run()
+    free = simulate(load_scenario('free_motion'), 0)
     tau_free = pipe.process(free.q, free.dq, free.effort).tau_ext
     lag = int(round(0.05 * free.rate_hz))  # the isolation's torque is a 50 ms difference
     pipe.contact_noise = noise_covariance(tau_free[lag:] - tau_free[:-lag])
     out: dict[str, Any] = {}
     for name in locations:
         link, point, direction = LOCATIONS[name]
-        sim = Simulator(step_events(link, point, direction, [ISOLATION_FORCE] * 5),
-                        seed=seeds[0])
+        steps = step_events(link, point, direction, [ISOLATION_FORCE] * 5)
         links: dict[str, list[str]] = {'first': [], 'after_50ms': []}
         errors: dict[str, list[float]] = {'first': [], 'after_50ms': []}
-        late = int(round(0.05 * sim.rate_hz))
+        late = 0
         missed = 0
         for seed in seeds:
-            run = Simulator(sim.scenario, seed=seed).run()
+            run = simulate(steps, seed)
+            late = int(round(0.05 * run.rate_hz))
             pipe.reset()
             batch = pipe.process(run.q, run.dq, run.effort, run.stamp_ns)
             for a, b in segments(run.collision):
@@ -218,7 +228,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         'tool_force': tool_force(threshold, seeds, () if args.quick else FAST),
         'blind_spot': blind_spot(threshold, seeds),
         'isolation': isolation(threshold, seeds,
-                               ISOLATION_LOCATIONS[:2] if args.quick else ISOLATION_LOCATIONS),
+                               ISOLATION_LOCATIONS[-2:-1] if args.quick else ISOLATION_LOCATIONS),
     }
     payload['load_average'] = {'before': before, 'after': load_average()}
     payload['runtime_s'] = round(time.monotonic() - start, 1)

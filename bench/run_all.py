@@ -11,7 +11,7 @@ import time
 HERE = Path(__file__).resolve().parent
 #: In order, quick ones first. A missing script is reported as a failure, never skipped.
 SCRIPTS = ('compute.py', 'throughput.py', 'detection_quality.py', 'workspace_roc.py',
-           'latency.py')
+           'fast_motion.py', 'contact.py', 'latency.py')
 
 
 def main() -> int:

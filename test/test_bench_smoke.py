@@ -79,8 +79,8 @@ def test_workspace_roc_quick(tmp_path: Path) -> None:
     image = tmp_path / 'roc.png'
     data = run_script('workspace_roc', tmp_path, '--plot', str(image))
     assert image.stat().st_size > 0
-    assert {'ours', 'ours_unguarded', 'orthogonal', 'whitened', 'residual', 'mo20'} == set(
-        data['methods'])
+    assert {'ours', 'ours_unguarded', 'orthogonal', 'whitened', 'residual', 'mo20',
+            'ours_dynamic', 'whitened_dynamic', 'observer_dynamic'} == set(data['methods'])
     evaluation = data['evaluation']
     assert evaluation['pushes'] > 0 and evaluation['presses'] > 0
     assert data['calibration']['seed'] not in evaluation['seeds']
@@ -173,3 +173,19 @@ def test_pair_flags_recovers_each_bool_despite_losses(seed: int) -> None:
     # never for an input the detector did not process.
     assert set(mapped) <= processed
     assert len(set(mapped) & set(truth)) >= 0.8 * len(truth)
+
+
+def test_contact_quick(tmp_path: Path) -> None:
+    """contact.py measures the task force on the press, the second channel and the isolation."""
+    data = run_script('contact', tmp_path)
+    press = data['tool_force']['press_42N_10mm_s']
+    assert press['static']['peak_truth_n'] > 40.0
+    assert 0.0 < press['static']['rms_n'] < 5.0  # the estimate follows the press
+    blind = data['blind_spot']
+    assert all(v == 0 for v in blind['none']['detected'].values())  # tau_n cannot see it
+    assert blind['max_task_force']['detected']['55'] == blind['max_task_force']['trials_per_force']
+    assert blind['max_task_force']['press_42N_runs_flagged'] == 0
+    iso = data['isolation']
+    assert iso['first']['detected'] == sum(r['detected'] for r in iso['locations'].values())
+    assert 0 <= iso['first']['right_link'] <= iso['first']['detected']
+
