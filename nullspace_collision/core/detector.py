@@ -437,15 +437,20 @@ class DetectionPipeline:
         gain = float(t.gain)
         scale = max(1.0, gain / self._gain_limit)
         statistic = float(t.statistic)
-        channels, extra = self._channels(t, np.asarray(scale), stamp_ns)
-        collision = self.detector.update(statistic, scale, extra is not None and bool(extra[0]))
+        channels = NULL_SPACE if statistic > self.detector.threshold * scale else 0
+        extra = False
+        if self.task_force.enabled:
+            over_force, over_rate = self.task_force.step(stamp_ns, t.task_force)
+            channels |= (TASK_FORCE if over_force else 0) | (TASK_FORCE_RATE if over_rate else 0)
+            extra = over_force or over_rate
+        collision = self.detector.update(statistic, scale, extra)
         if self.observer is not None and state is not None:
             self.observer.state = state
         return StepResult(tau_ext=t.tau_ext, tau_n=t.tau_n, norm=float(t.norm), gain=gain,
                           degraded=gain > self._gain_limit,
                           threshold=self.detector.threshold * scale, collision=collision,
                           statistic=statistic, task_force=t.task_force,
-                          channels=int(channels[0]))
+                          channels=channels)
 
     def process(self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike,
                 stamps_ns: ArrayLike | None = None) -> BatchResult:
