@@ -224,6 +224,26 @@ def test_batch_equals_per_sample_exactly() -> None:
             assert np.array_equal(getattr(batch_c, field).reshape(-1), single), field
 
 
+def test_the_one_sample_path_equals_the_batch() -> None:
+    """One direction, square J: decompose() of one sample equals the batch's (1e-12).
+
+    Near singularities too: there the one-sample path hands over to the batch's pseudo-inverse.
+    """
+    model = robot('xarm6')
+    rng = np.random.default_rng(601)
+    q = regular_configurations(model, rng, 30)
+    q[:5, 4] = rng.uniform(-1e-9, 1e-9, 5)  # the wrist singularity
+    jac = model.jacobian(q)
+    v = oblique_directions(rng, 1)
+    proj = NullSpaceProjector(6, model.n, v)
+    batch = proj.decompose(jac)
+    for k in range(len(q)):
+        one = proj.decompose(jac[k])
+        for field in ('projector', 'gain', 'task_torques', 'estimator'):
+            np.testing.assert_allclose(getattr(one, field), getattr(batch, field)[k],
+                                       rtol=1e-12, atol=1e-12, err_msg=field)
+
+
 def test_broadcasting_equals_per_sample_exactly() -> None:
     """One tau against a batch of J, and one J against a batch of tau, broadcast exactly."""
     model = robot('xarm7')

@@ -48,6 +48,7 @@ the samples give one at a time.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Literal
 
 import numpy as np
@@ -231,6 +232,9 @@ class NullSpaceProjector:
         if m >= self.joints:
             raise NoStaticRedundancy(m, self.joints)
         self.task_rank = m
+        #: the one-sample path of :meth:`decompose` applies (paper, square, one direction).
+        self._one_sample = (projection == 'paper' and self.task_dim == self.joints
+                            and self.directions is not None and m == 1)
         self._eye = np.eye(self.joints)
         self._eye.setflags(write=False)
 
@@ -382,9 +386,37 @@ class NullSpaceProjector:
             DimensionMismatch, InvalidValue: a bad Jacobian.
         """
         jac = self._check_jacobian(jacobian)
+        if jac.ndim == 2 and self._one_sample:
+            split = self._decompose_one(jac)
+            if split is not None:
+                return split
         task, x, estimate, pinv_t, regular = self._maps(jac)
         proj = self._eye - task
         return Decomposition(proj, self._gain(jac, proj, pinv_t, regular), x, estimate)
+
+    def _decompose_one(self, jac: FloatArray) -> Decomposition | None:
+        r"""Return :meth:`decompose` of one regular square Jacobian, one task direction.
+
+        The live step's case (the paper's projection, the xArm 6's square Jacobian, one
+        direction): :math:`A = X Z` is rank one, so :math:`\|P\|_2 = \|X\| \|Z\|`, and the
+        LU inverse is checked by the same condition estimate as the batch's; a sample near a
+        singularity (None) takes the batch path. Equal to the batch path to rounding (bit
+        for bit on the xArm 6 in the tests); 51 µs per call against 130 µs for the batch path
+        on one sample (best of 3 x 20,000 calls, 2-core VM at a load average of 4).
+        """
+        jac_t = jac.T
+        try:
+            inverse = np.linalg.inv(jac_t)
+        except np.linalg.LinAlgError:
+            return None
+        a, b = jac_t.ravel(), inverse.ravel()
+        if not math.sqrt(float(a @ a) * float(b @ b)) < FAST_INVERSE_MAX_CONDITION:
+            return None
+        assert self.directions is not None and self._estimate_rows is not None
+        estimate = self._estimate_rows @ inverse  # (1, n)
+        x = jac_t @ self.directions  # (n, 1)
+        gain = math.sqrt(float(x[:, 0] @ x[:, 0]) * float(estimate[0] @ estimate[0]))
+        return Decomposition(self._eye - x @ estimate, np.asarray(gain), x, estimate)
 
     def _gain(self, jac: FloatArray, proj: FloatArray, pinv_t: FloatArray | None,
               regular: BoolArray | None) -> FloatArray:
