@@ -90,8 +90,10 @@ class LatencyStats:
 class DetectorOutputs:
     """The detector's output topics, each result published with its input's stamp.
 
-    ``~/collision`` (Bool), ``~/null_space_torque_norm`` (Float64), ``~/null_space_torque`` and
-    ``~/external_torque`` (JointState, values in ``effort``), all reliable; and
+    ``~/collision`` (Bool) and ``~/null_space_torque_norm`` (Float64) for every sample;
+    ``~/null_space_torque`` and ``~/external_torque`` (JointState, values in ``effort``) and
+    ``~/task_force`` only while they have a subscriber (looked up once per batch, as for
+    ``~/collision_stamped`` below); all reliable; and
     ``~/collision_stamped``, the decision with the input's ``header``, for consumers that must
     pair decisions with input samples; with the whitened statistic also ``~/test_statistic``
     (Float64, the Mahalanobis norm the threshold applies to, in the order of
@@ -146,6 +148,7 @@ class DetectorOutputs:
         self._stamped = DiagnosticArray(status=[self._status])
         self._clock = node.get_clock()
         self._stamped_wanted = False
+        self._tau_n_wanted = self._tau_ext_wanted = False
         #: collisions published because the input was stale or invalid.
         self.fail_safe_sent = 0
 
@@ -153,6 +156,8 @@ class DetectorOutputs:
         """Look whether ``~/collision_stamped`` has a subscriber (once per batch)."""
         self._stamped_wanted = self.stamped.get_subscription_count() > 0
         self._task_force_wanted = self.task_force.get_subscription_count() > 0
+        self._tau_n_wanted = self.tau_n.get_subscription_count() > 0
+        self._tau_ext_wanted = self.tau_ext.get_subscription_count() > 0
 
     def publish(self, msg: JointState, collision: bool, norm: float, tau_n: np.ndarray,
                 tau_ext: np.ndarray, fail_safe: bool = False, statistic: float = 0.0,
@@ -180,8 +185,10 @@ class DetectorOutputs:
         if self.statistic is not None:
             self._statistic.data = float(statistic)
             self.statistic.publish(self._statistic)
-        self.tau_n.publish(self._tau_n.fill(stamp, tau_n, frame))
-        self.tau_ext.publish(self._tau_ext.fill(stamp, tau_ext, frame))
+        if self._tau_n_wanted:
+            self.tau_n.publish(self._tau_n.fill(stamp, tau_n, frame))
+        if self._tau_ext_wanted:
+            self.tau_ext.publish(self._tau_ext.fill(stamp, tau_ext, frame))
         if self._task_force_wanted and task_force is not None and self.task_wrench is not None:
             wrench = self.task_wrench(task_force)
             out = self._wrench
