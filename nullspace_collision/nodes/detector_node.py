@@ -198,7 +198,7 @@ class DetectorNode(Node):
                                                 lambda: self._outputs.fail_safe_sent)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_DEPTH)
         self.subscription = self.create_subscription(
-            JointState, 'joint_states', self.on_joint_state, INPUT_QOS,
+            JointState, 'joint_states', self.on_joint_state, INPUT_QOS, raw=True,
             event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._state: tuple[Any, ...] = ()
@@ -273,8 +273,12 @@ class DetectorNode(Node):
 
     # -- input -----------------------------------------------------------------------------
     @_guarded('a joint_states message')
-    def on_joint_state(self, msg: JointState, info: Any) -> None:
+    def on_joint_state(self, msg: bytes | JointState, info: Any) -> None:
         """Take ``msg`` and what else is queued, check, process and publish (the callback).
+
+        The subscription is raw: ``msg`` is the serialized JointState, decoded by
+        :class:`~nullspace_collision.nodes.conversions.RawJointStateReader` (a JointState
+        object is taken too, as the tests pass them).
 
         Never raises: a bad message is counted, diagnosed and (with ``fail_safe``) answered
         with a collision; an unexpected exception is logged and reported the same way.
@@ -286,7 +290,7 @@ class DetectorNode(Node):
         self._processor.take([(msg, info), *self._take_backlog()], time.monotonic())
         self._check_state()
 
-    def _take_backlog(self) -> list[tuple[JointState, Any]]:
+    def _take_backlog(self) -> list[tuple[bytes | JointState, Any]]:
         """Take up to ``MAX_BATCH - 1`` more messages already queued on the subscription.
 
         One executor round trip (the costly part of a Python executor at 1 kHz) and one
@@ -299,11 +303,11 @@ class DetectorNode(Node):
         load average of 1.9 (350-410 µs beside a test run), one callback that takes the rest
         this way 20-64 µs (19-38 µs).
         """
-        taken: list[tuple[JointState, Any]] = []
+        taken: list[tuple[bytes | JointState, Any]] = []
         handle = self.subscription.handle
         while len(taken) < MAX_BATCH - 1:
             with handle:
-                item = handle.take_message(JointState, False)
+                item = handle.take_message(JointState, True)
             if item is None:
                 break
             taken.append((item[0], item[1] if len(item) > 1 else None))

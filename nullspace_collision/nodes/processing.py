@@ -33,7 +33,7 @@ from ..core.detector import DetectionPipeline, StepResult
 from ..core.isolation import Contact
 from ..core.task_force import channel_text
 from ..exceptions import NullspaceCollisionError
-from .conversions import JointSample, JointStateReader, JointStateWriter
+from .conversions import JointSample, JointStateReader, JointStateWriter, RawJointStateReader
 from .input_health import InputHealth
 
 __all__ = [
@@ -62,7 +62,8 @@ COLLISION = 'collision'
 FAIL_SAFE_SAMPLE = 'collision (fail-safe: the input was stale)'
 FAIL_SAFE_NO_SAMPLE = 'collision (fail-safe: no valid sample)'
 
-Run = list[tuple[JointState, JointSample, np.ndarray]]
+#: (the input's header, its sample, its velocity) of valid messages in order.
+Run = list[tuple[Any, JointSample, np.ndarray]]
 
 
 class LatencyStats:
@@ -159,25 +160,25 @@ class DetectorOutputs:
         self._tau_n_wanted = self.tau_n.get_subscription_count() > 0
         self._tau_ext_wanted = self.tau_ext.get_subscription_count() > 0
 
-    def publish(self, msg: JointState, collision: bool, norm: float, tau_n: np.ndarray,
+    def publish(self, header: Any, collision: bool, norm: float, tau_n: np.ndarray,
                 tau_ext: np.ndarray, fail_safe: bool = False, statistic: float = 0.0,
                 task_force: np.ndarray | None = None, channels: int = 0) -> None:
-        """Publish one result, stamped and framed as the input ``msg``.
+        """Publish one result, stamped and framed as the input.
 
         Args:
-            msg: the input.
+            header: the input's header (``stamp``, ``frame_id``).
             collision: the detector's decision.
             norm: ``||tau_n||`` [N·m].
             tau_n: the null-space torque [N·m].
             tau_ext: the external torque [N·m].
-            fail_safe: the input was stale when ``msg`` came: publish a collision whatever
+            fail_safe: the input was stale when it came: publish a collision whatever
                 the decision.
             statistic: what the threshold applied to (published with the whitened one).
             task_force: the tool force estimate x_hat (``~/task_force``, while subscribed).
             channels: the channels above their limits (named in ``~/collision_stamped``).
         """
-        stamp = msg.header.stamp
-        frame = msg.header.frame_id
+        stamp = header.stamp
+        frame = header.frame_id
         self._bool.data = bool(collision) or fail_safe
         self.collision.publish(self._bool)
         self._float.data = float(norm)
@@ -245,12 +246,12 @@ class ContactOutputs:
         #: contacts published.
         self.sent = 0
 
-    def publish(self, msg: JointState, contact: Contact) -> None:
-        """Publish ``contact`` with ``msg``'s stamp."""
+    def publish(self, header: Any, contact: Contact) -> None:
+        """Publish ``contact`` with the input's stamp (``header.stamp``)."""
         force = contact.rotation.T @ contact.force
         moment = np.cross(contact.point_local, force)
         out = self._wrench
-        out.header.stamp, out.header.frame_id = msg.header.stamp, contact.link
+        out.header.stamp, out.header.frame_id = header.stamp, contact.link
         f, m = out.wrench.force, out.wrench.torque
         f.x, f.y, f.z = (float(v) for v in force)
         m.x, m.y, m.z = (float(v) for v in moment)
@@ -303,7 +304,7 @@ class SampleProcessor:
         self.largest_batch = 0
         #: the pipeline's result for the last valid sample, or None.
         self.last_result: StepResult | None = None
-        self._reader = reader
+        self._raw = RawJointStateReader(reader)
         self._logger = logger
         self._internal_error = internal_error
         self._zeros = np.zeros(pipeline.n)
@@ -316,8 +317,10 @@ class SampleProcessor:
         self.last_result = None
         self.tau_before = None
 
-    def take(self, batch: Sequence[tuple[JointState, Any]], now: float) -> None:
+    def take(self, batch: Sequence[tuple[bytes | JointState, Any]], now: float) -> None:
         """Check, process and publish ``batch`` (message, rmw info) in order; never raises.
+
+        A message is serialized bytes (the node's raw subscription) or a JointState.
 
         Valid messages are processed in runs between invalid ones, so the outputs keep the
         order of the inputs.
@@ -330,7 +333,7 @@ class SampleProcessor:
             self.health.received += 1
             self.health.track_sequence(item_info, now)
             try:
-                sample = self._reader.read(item)
+                header, sample = self._raw.read(item)
                 if self.health.note_stamp(sample.stamp_ns, now):
                     self.velocity_estimator.reset()
                 dq = self._sample_velocity(sample)
@@ -339,7 +342,7 @@ class SampleProcessor:
                 run = []
                 self.reject(str(err), getattr(err, 'field', ''))
                 continue
-            run.append((item, sample, dq))
+            run.append((header, sample, dq))
         self._flush(run, start)
 
     def reject(self, reason: str, field: str = '') -> None:
@@ -396,8 +399,8 @@ class SampleProcessor:
         self.latency.add((end - start) / len(run), len(run))
         return end
 
-    def _step(self, item: tuple[JointState, JointSample, np.ndarray], fail_safe: bool) -> bool:
-        msg, sample, dq = item
+    def _step(self, item: tuple[Any, JointSample, np.ndarray], fail_safe: bool) -> bool:
+        header, sample, dq = item
         try:
             # read() was asked for efforts (require_effort), so they are there.
             result = self.pipeline.step(sample.q, dq, sample.effort, sample.stamp_ns)
@@ -407,14 +410,15 @@ class SampleProcessor:
             else:
                 self._internal_error('a joint_states message', err)
             return False
-        self.outputs.publish(msg, result.collision, result.norm, result.tau_n, result.tau_ext,
+        self.outputs.publish(header, result.collision, result.norm, result.tau_n,
+                             result.tau_ext,
                              fail_safe, result.statistic, result.task_force, result.channels)
-        self._after_decision(msg, sample.q, result)
+        self._after_decision(header, sample.q, result)
         self.last_result = result
         self.last_q = sample.q
         return True
 
-    def _after_decision(self, msg: JointState, q: np.ndarray, result: StepResult) -> None:
+    def _after_decision(self, header: Any, q: np.ndarray, result: StepResult) -> None:
         """Isolate and publish the contact of a sample on which a channel fired."""
         if not result.channels:
             self.tau_before = result.tau_ext
@@ -426,7 +430,7 @@ class SampleProcessor:
         except Exception as err:  # the decision is out; a failed isolation must not stop it
             self._internal_error('the contact isolation', err)
             return
-        self.contacts.publish(msg, contact)
+        self.contacts.publish(header, contact)
 
     def _process(self, run: Run, fail_safe: bool) -> bool:
         try:
@@ -436,13 +440,13 @@ class SampleProcessor:
                 np.array([s.stamp_ns for _, s, _ in run], dtype=np.int64))
         except Exception:  # the caller retries one sample at a time
             return False
-        for k, (msg, sample, _) in enumerate(run):
-            self.outputs.publish(msg, bool(batch.collision[k]), float(batch.norm[k]),
+        for k, (header, sample, _) in enumerate(run):
+            self.outputs.publish(header, bool(batch.collision[k]), float(batch.norm[k]),
                                  batch.tau_n[k], batch.tau_ext[k], fail_safe,
                                  float(batch.statistic[k]), batch.task_force[k],
                                  int(batch.channels[k]))
             if batch.channels[k] or k == len(run) - 1:
-                self._after_decision(msg, sample.q, batch.step(k))
+                self._after_decision(header, sample.q, batch.step(k))
             else:
                 self.tau_before = batch.tau_ext[k]
         self.last_q = run[-1][1].q
