@@ -410,7 +410,9 @@ class NullSpaceProjector:
         except np.linalg.LinAlgError:
             return None
         a, b = jac_t.ravel(), inverse.ravel()
-        if not math.sqrt(float(a @ a) * float(b @ b)) < FAST_INVERSE_MAX_CONDITION:
+        with np.errstate(over='ignore', invalid='ignore'):
+            estimate_condition = math.sqrt(float(a @ a) * float(b @ b))
+        if not estimate_condition < FAST_INVERSE_MAX_CONDITION:
             return None
         assert self.directions is not None and self._estimate_rows is not None
         estimate = self._estimate_rows @ inverse  # (1, n)
