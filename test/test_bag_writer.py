@@ -21,8 +21,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 import yaml
 
 from nullspace_collision.bag import BagWriter, open_bag, read_joint_states, read_topic_arrays
+from nullspace_collision.bag.cdr import encode_joint_states
 from nullspace_collision.bag.definitions import message_definition
-from nullspace_collision.bag.messages import encode_joint_states
 from nullspace_collision.exceptions import BagFormatError, DimensionMismatch, InvalidValue
 
 JS = 'sensor_msgs/msg/JointState'

@@ -18,32 +18,50 @@ from numpy.typing import NDArray
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
+from ..arrays import FloatArray, IntArray
 from ..exceptions import BagFormatError, InvalidValue
-from .cdr import JointStateBlock
+from .cdr import JOINT_STATE, JointStateBlock
 from .definitions import deserialize
 
-__all__ = [
-    'BASE_DTYPES',
-    'DEFAULT_FIELDS',
-    'JOINT_STATE',
-    'JointStateArrays',
-    'TopicArrays',
-    'assemble_joint_states',
-    'attr',
-    'field_description',
-    'generic_joint_states',
-    'readonly',
-    'to_array',
-]
-
-#: The type :func:`~nullspace_collision.bag.reader.read_joint_states` reads.
-JOINT_STATE = 'sensor_msgs/msg/JointState'
+__all__ = ['BASE_DTYPES', 'DEFAULT_FIELDS', 'JointStateArrays', 'TopicArrays',
+           'assemble_joint_states', 'field_description', 'generic_joint_states', 'to_array']
 
 Describe = Callable[[int], str]
 
+BASE_DTYPES: Mapping[str, str] = MappingProxyType({
+    'bool': 'bool', 'byte': 'uint8', 'char': 'uint8', 'int8': 'int8', 'uint8': 'uint8',
+    'int16': 'int16', 'uint16': 'uint16', 'int32': 'int32', 'uint32': 'uint32',
+    'int64': 'int64', 'uint64': 'uint64', 'float32': 'float32', 'float64': 'float64',
+})
 
-def readonly(arr: np.ndarray) -> np.ndarray:
-    """Return ``arr`` made read-only."""
+#: Composite types flattened to fixed columns: type -> the attribute paths, in order.
+_LINEAR = ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y', 'angular.z')
+_VECTORS: Mapping[str, tuple[str, ...]] = MappingProxyType({
+    'geometry_msgs/msg/Vector3': ('x', 'y', 'z'),
+    'geometry_msgs/msg/Point': ('x', 'y', 'z'),
+    'geometry_msgs/msg/Quaternion': ('x', 'y', 'z', 'w'),
+    'geometry_msgs/msg/Wrench': ('force.x', 'force.y', 'force.z',
+                                 'torque.x', 'torque.y', 'torque.z'),
+    'geometry_msgs/msg/Twist': _LINEAR,
+    'geometry_msgs/msg/Accel': _LINEAR,
+})
+_TIMES = ('builtin_interfaces/msg/Time', 'builtin_interfaces/msg/Duration')
+
+#: Field read when none is given.
+DEFAULT_FIELDS: Mapping[str, str] = MappingProxyType({
+    **{f'std_msgs/msg/{t}': 'data' for t in (
+        'Bool', 'Byte', 'Char', 'Int8', 'UInt8', 'Int16', 'UInt16', 'Int32', 'UInt32',
+        'Int64', 'UInt64', 'Float32', 'Float64', 'String')},
+    'geometry_msgs/msg/WrenchStamped': 'wrench',
+    'geometry_msgs/msg/Wrench': '',
+    'geometry_msgs/msg/Vector3Stamped': 'vector',
+    'geometry_msgs/msg/PointStamped': 'point',
+    'geometry_msgs/msg/TwistStamped': 'twist',
+    'rosgraph_msgs/msg/Clock': 'clock',
+})
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
     arr.setflags(write=False)
     return arr
 
@@ -64,11 +82,11 @@ class JointStateArrays:
 
     topic: str
     names: tuple[str, ...]
-    stamp_ns: NDArray[np.int64]
-    log_time_ns: NDArray[np.int64]
-    position: NDArray[np.float64]
-    velocity: NDArray[np.float64]
-    effort: NDArray[np.float64]
+    stamp_ns: IntArray
+    log_time_ns: IntArray
+    position: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -83,8 +101,31 @@ class TopicArrays(NamedTuple):
             :func:`~nullspace_collision.bag.reader.read_topic_arrays`).
     """
 
-    log_time_ns: NDArray[np.int64]
+    log_time_ns: IntArray
     values: NDArray[Any]
+
+    @classmethod
+    def sorted(cls, times: IntArray, values: Any) -> TopicArrays:
+        """Return the rows ordered by log time (stable), read-only."""
+        order = np.argsort(times, kind='stable')
+        return cls(_readonly(times[order]), _readonly(np.asarray(values)[order]))
+
+
+def _stack(run: list[tuple[int, Any]], field: str, describe: Describe) -> FloatArray | None:
+    """Return ``field`` of messages with the same names as (k, n), NaN where empty."""
+    n = len(run[0][1].name)
+    values = [np.asarray(getattr(m, field), dtype=np.float64) for _, m in run]
+    if all(v.size == 0 for v in values):
+        return None
+    out = np.full((len(run), n), np.nan)
+    for k, v in enumerate(values):
+        if v.size not in (0, n):
+            msg = (f'{describe(run[k][0])}: {field} has {v.size} values for {n} joint names '
+                   f'(expected 0 or {n})')
+            raise BagFormatError(msg)
+        if v.size:
+            out[k] = v
+    return out
 
 
 def generic_joint_states(
@@ -96,57 +137,26 @@ def generic_joint_states(
     Returns:
         Blocks of consecutive messages with equal names.
     """
-    blocks: list[JointStateBlock] = []
-    run: list[tuple[int, Any]] = []
-
-    def flush() -> None:
-        if not run:
-            return
-        names = tuple(run[0][1].name)
-        n = len(names)
-
-        def stack(field: str) -> NDArray[np.float64] | None:
-            values = [np.asarray(getattr(m, field), dtype=np.float64) for _, m in run]
-            if all(v.size == 0 for v in values):
-                return None
-            out = np.full((len(run), n), np.nan)
-            for k, v in enumerate(values):
-                if v.size == n:
-                    out[k] = v
-                elif v.size:
-                    msg = (
-                        f'{describe(run[k][0])}: {field} has {v.size} values for {n} joint '
-                        f'names (expected 0 or {n})'
-                    )
-                    raise BagFormatError(msg)
-            return out
-
-        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in run]
-        blocks.append(JointStateBlock(
-            index=np.array([i for i, _ in run], dtype=np.int64),
-            names=names,
-            stamp_ns=np.array(stamps, dtype=np.int64),
-            position=stack('position'),
-            velocity=stack('velocity'),
-            effort=stack('effort'),
-        ))
-        run.clear()
-
+    runs: list[list[tuple[int, Any]]] = []
     for i in indices:
         try:
             message = deserialize(stores[i], payloads[i], JOINT_STATE)
         except BagFormatError as err:
             msg = f'{describe(i)}: {err}'
             raise BagFormatError(msg) from err
-        if run and list(run[0][1].name) != list(message.name):
-            flush()
-        run.append((i, message))
-    flush()
-    return blocks
+        if not runs or list(runs[-1][0][1].name) != list(message.name):
+            runs.append([])
+        runs[-1].append((i, message))
+    return [JointStateBlock(
+        np.array([i for i, _ in run], dtype=np.int64), tuple(run[0][1].name),
+        np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in run],
+                 dtype=np.int64),
+        *(_stack(run, f, describe) for f in ('position', 'velocity', 'effort')),
+    ) for run in runs]
 
 
 def assemble_joint_states(
-    topic: str, blocks: list[JointStateBlock], times: NDArray[np.int64],
+    topic: str, blocks: list[JointStateBlock], times: IntArray,
     wanted: tuple[str, ...] | None, describe: Describe, where: str,
 ) -> JointStateArrays:
     """Place decoded blocks in columns by joint name and rows by log time."""
@@ -156,81 +166,31 @@ def assemble_joint_states(
             dup = next(n for n in block.names if block.names.count(n) > 1)
             msg = f'{describe(int(block.index[0]))}: joint name {dup!r} appears twice'
             raise BagFormatError(msg)
-    if wanted is None:
-        seen: dict[str, None] = {}
-        for block in blocks:
-            seen.update(dict.fromkeys(block.names))
-        names = tuple(seen)
-    else:
-        names = wanted
+    names = wanted if wanted is not None else \
+        tuple(dict.fromkeys(n for b in blocks for n in b.names))
     column = {n: k for k, n in enumerate(names)}
-    count, width = times.size, len(names)
-    stamp = np.zeros(count, dtype=np.int64)
-    arrays = {f: np.full((count, width), np.nan) for f in ('position', 'velocity', 'effort')}
-    present = np.zeros(width, dtype=bool)
+    stamp = np.zeros(times.size, dtype=np.int64)
+    fields = ('position', 'velocity', 'effort')
+    arrays = {f: np.full((times.size, len(names)), np.nan) for f in fields}
+    present = np.zeros(len(names), dtype=bool)
     for block in blocks:
         src = np.array([k for k, n in enumerate(block.names) if n in column], dtype=np.int64)
         dst = np.array([column[block.names[k]] for k in src], dtype=np.int64)
         stamp[block.index] = block.stamp_ns
         present[dst] = True
-        if not src.size:
-            continue
         for field, out in arrays.items():
             values = getattr(block, field)
-            if values is not None:
+            if values is not None and src.size:
                 out[np.ix_(block.index, dst)] = values[:, src]
-    if count and not present.all():
+    if times.size and not present.all():
         missing = [n for n, p in zip(names, present, strict=True) if not p]
-        seen_names = sorted({n for b in blocks for n in b.names})
-        msg = (
-            f'{where}: joint(s) {", ".join(missing)} missing from every message; the '
-            f'messages name: {", ".join(seen_names) or "(no joint)"}'
-        )
+        seen = sorted({n for b in blocks for n in b.names})
+        msg = (f'{where}: joint(s) {", ".join(missing)} missing from every message; the '
+               f'messages name: {", ".join(seen) or "(no joint)"}')
         raise BagFormatError(msg)
     order = np.argsort(times, kind='stable')
-    return JointStateArrays(
-        topic=topic,
-        names=names,
-        stamp_ns=readonly(stamp[order]),
-        log_time_ns=readonly(times[order].copy()),
-        position=readonly(arrays['position'][order]),
-        velocity=readonly(arrays['velocity'][order]),
-        effort=readonly(arrays['effort'][order]),
-    )
-
-
-BASE_DTYPES: Mapping[str, str] = MappingProxyType({
-    'bool': 'bool', 'byte': 'uint8', 'char': 'uint8', 'int8': 'int8', 'uint8': 'uint8',
-    'int16': 'int16', 'uint16': 'uint16', 'int32': 'int32', 'uint32': 'uint32',
-    'int64': 'int64', 'uint64': 'uint64', 'float32': 'float32', 'float64': 'float64',
-})
-
-#: Composite types flattened to fixed columns: type -> the attribute paths, in order.
-_VECTORS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    'geometry_msgs/msg/Vector3': ('x', 'y', 'z'),
-    'geometry_msgs/msg/Point': ('x', 'y', 'z'),
-    'geometry_msgs/msg/Quaternion': ('x', 'y', 'z', 'w'),
-    'geometry_msgs/msg/Wrench': ('force.x', 'force.y', 'force.z',
-                                 'torque.x', 'torque.y', 'torque.z'),
-    'geometry_msgs/msg/Twist': ('linear.x', 'linear.y', 'linear.z',
-                                'angular.x', 'angular.y', 'angular.z'),
-    'geometry_msgs/msg/Accel': ('linear.x', 'linear.y', 'linear.z',
-                                'angular.x', 'angular.y', 'angular.z'),
-})
-_TIMES = ('builtin_interfaces/msg/Time', 'builtin_interfaces/msg/Duration')
-
-#: Field read when none is given.
-DEFAULT_FIELDS: Mapping[str, str] = MappingProxyType({
-    **{f'std_msgs/msg/{t}': 'data' for t in (
-        'Bool', 'Byte', 'Char', 'Int8', 'UInt8', 'Int16', 'UInt16', 'Int32', 'UInt32',
-        'Int64', 'UInt64', 'Float32', 'Float64', 'String')},
-    'geometry_msgs/msg/WrenchStamped': 'wrench',
-    'geometry_msgs/msg/Wrench': '',
-    'geometry_msgs/msg/Vector3Stamped': 'vector',
-    'geometry_msgs/msg/PointStamped': 'point',
-    'geometry_msgs/msg/TwistStamped': 'twist',
-    'rosgraph_msgs/msg/Clock': 'clock',
-})
+    return JointStateArrays(topic, names, _readonly(stamp[order]), _readonly(times[order]),
+                            *(_readonly(arrays[f][order]) for f in fields))
 
 
 def attr(obj: Any, path: str) -> Any:
@@ -241,54 +201,51 @@ def attr(obj: Any, path: str) -> Any:
 
 
 def field_description(store: Typestore, msgtype: str, field: str) -> tuple[Any, ...]:
-    """Return the field description of ``field`` (dotted path) in ``msgtype``."""
+    """Return the rosbags field description of ``field`` (dotted path) in ``msgtype``.
+
+    Raises:
+        InvalidValue: the path leaves the message fields (lists the fields there).
+    """
     desc: tuple[Any, ...] = (Nodetype.NAME, msgtype)
-    walked = msgtype
     for part in field.split('.') if field else ():
         if desc[0] != Nodetype.NAME:
-            raise InvalidValue('field', repr(field), f'a path through message fields; '
-                               f'{walked} is not a message')
+            raise InvalidValue('field', repr(field), 'a path through message fields')
         fields = dict(store.fielddefs[desc[1]][1])
         if part not in fields:
             raise InvalidValue('field', repr(field),
                                f'a field of {desc[1]} ({", ".join(fields)})')
         desc = fields[part]
-        walked = f'{walked}.{part}'
     return desc
 
 
 def to_array(decoded: list[Any], desc: tuple[Any, ...], field: str, describe: Describe) -> Any:
-    """Stack decoded field values into an array (see read_topic_arrays for the mapping)."""
-    kind = desc[0]
-    if kind == Nodetype.BASE:
-        base = desc[1][0]
-        if base in BASE_DTYPES:
-            return np.array(decoded, dtype=BASE_DTYPES[base]).reshape(len(decoded))
-        if base in ('string', 'bounded_string'):
-            return np.array(decoded, dtype=str).reshape(len(decoded))
-    elif kind == Nodetype.NAME:
-        name = desc[1]
-        if name in _TIMES:
-            return np.array([v.sec * 1_000_000_000 + v.nanosec for v in decoded],
-                            dtype=np.int64).reshape(len(decoded))
-        if name in _VECTORS:
-            paths = _VECTORS[name]
-            return np.array([[float(attr(v, p)) for p in paths] for v in decoded],
-                            dtype=np.float64).reshape(len(decoded), len(paths))
-    elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-        inner = desc[1][0]
-        if inner[0] == Nodetype.BASE and inner[1][0] in BASE_DTYPES:
-            rows = [np.asarray(v, dtype=BASE_DTYPES[inner[1][0]]).reshape(-1) for v in decoded]
-            sizes = {r.size for r in rows}
-            if len(sizes) > 1:
-                first = next(k for k, r in enumerate(rows) if r.size != rows[0].size)
-                msg = (
-                    f'{describe(first)}: {field} has {rows[first].size} values where the '
-                    f'first message has {rows[0].size}; a varying length cannot be an array'
-                )
-                raise BagFormatError(msg)
-            width = sizes.pop() if sizes else 0
-            return np.array(rows, dtype=BASE_DTYPES[inner[1][0]]).reshape(len(rows), width)
+    """Stack decoded field values into an array (see read_topic_arrays for the mapping).
+
+    Raises:
+        InvalidValue: the field's type does not map to an array.
+        BagFormatError: a numeric sequence changes length between messages.
+    """
+    kind, detail, count = desc[0], desc[1], len(decoded)
+    if kind == Nodetype.BASE and detail[0] in BASE_DTYPES:
+        return np.array(decoded, dtype=BASE_DTYPES[detail[0]]).reshape(count)
+    if kind == Nodetype.BASE and detail[0] in ('string', 'bounded_string'):
+        return np.array(decoded, dtype=str).reshape(count)
+    if kind == Nodetype.NAME and detail in _TIMES:
+        return np.array([v.sec * 1_000_000_000 + v.nanosec for v in decoded],
+                        dtype=np.int64).reshape(count)
+    if kind == Nodetype.NAME and detail in _VECTORS:
+        return np.array([[float(attr(v, p)) for p in _VECTORS[detail]] for v in decoded],
+                        dtype=np.float64).reshape(count, len(_VECTORS[detail]))
+    inner = detail[0] if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) else None
+    if inner is not None and inner[0] == Nodetype.BASE and inner[1][0] in BASE_DTYPES:
+        dtype = BASE_DTYPES[inner[1][0]]
+        rows = [np.asarray(v, dtype=dtype).reshape(-1) for v in decoded]
+        odd = next((k for k, r in enumerate(rows) if r.size != rows[0].size), None)
+        if odd is not None:
+            msg = (f'{describe(odd)}: {field} has {rows[odd].size} values where the first '
+                   f'message has {rows[0].size}; a varying length cannot be an array')
+            raise BagFormatError(msg)
+        return np.array(rows, dtype=dtype).reshape(count, rows[0].size if rows else 0)
     supported = 'primitives, Time/Duration, ' + ', '.join(t.rsplit('/', 1)[-1] for t in _VECTORS)
     raise InvalidValue('field', repr(field), f'a field of a type that maps to an array '
                        f'({supported}, numeric arrays)')

@@ -9,11 +9,9 @@ needs no ROS installation and gives the same text on every machine.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
 from functools import cache
 from typing import Any
 
-from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -49,37 +47,11 @@ def message_definition(msgtype: str) -> str:
     return str(store.generate_msgdef(msgtype, ros_version=2)[0])
 
 
-def _used(fielddefs: Mapping[str, Any], msgtype: str) -> Iterator[str]:
-    """Yield the message types the fields of ``msgtype`` refer to."""
-    for _, desc in fielddefs[msgtype][1]:
-        while desc[0] in (Nodetype.ARRAY, Nodetype.SEQUENCE):  # (nodetype, (inner, size))
-            desc = desc[1][0]
-        if desc[0] == Nodetype.NAME:
-            yield desc[1]
-
-
-def _closure(fielddefs: Mapping[str, Any], msgtype: str,
-             fallback: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Return ``msgtype`` and every type it refers to, taking missing ones from ``fallback``."""
-    found: dict[str, Any] = {}
-    todo = [msgtype]
-    while todo:
-        name = todo.pop()
-        if name in found:
-            continue
-        source = fielddefs if name in fielddefs else fallback or {}
-        if name not in source:
-            raise KeyError(name)
-        found[name] = source[name]
-        todo.extend(_used(source, name))
-    return found
-
-
 def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
     """Build a type store from a bag's definition of ``msgtype``.
 
-    Types the definition refers to but does not contain are taken from the Jazzy type store
-    (a bag may hold a bare ``.msg`` text); an empty definition means the Jazzy type.
+    Types the definition refers to but does not contain are the Jazzy ones (a bag may hold a
+    bare ``.msg`` text); an empty definition means the Jazzy type.
 
     Args:
         msgtype: the type name, ``pkg/msg/Type``.
@@ -87,8 +59,8 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
         data: the definition text (UTF-8).
 
     Raises:
-        BagFormatError: the definition does not parse, or it (or the fallback) misses a type;
-            the message says which.
+        BagFormatError: the definition does not parse, or it refers to a type that neither it
+            nor the Jazzy store defines; the message says which.
     """
     jazzy = jazzy_typestore()
     if not data.strip():
@@ -109,14 +81,15 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
     if msgtype not in types:
         msg = f'the bag\'s definition named {msgtype} does not define {msgtype}'
         raise BagFormatError(msg)
+    store = get_typestore(Stores.EMPTY)
+    store.fielddefs.update({k: v for k, v in jazzy.fielddefs.items() if k not in types})
+    store.types.update({k: jazzy.types[k] for k in store.fielddefs})
     try:
-        needed = _closure(types, msgtype, jazzy.fielddefs)
+        store.register(types)
+        store.hash_rihs01(msgtype)  # walks every referenced type
     except KeyError as err:
         msg = f'the bag\'s definition of {msgtype} refers to unknown type {err.args[0]}'
         raise BagFormatError(msg) from err
-    store = get_typestore(Stores.EMPTY)
-    try:
-        store.register(needed)
     except Exception as err:
         msg = f'the bag\'s definition of {msgtype} is inconsistent: {err}'
         raise BagFormatError(msg) from err
@@ -124,13 +97,11 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
 
 
 def same_definition(store: Typestore, reference: Typestore, msgtype: str) -> bool:
-    """Tell whether ``msgtype`` has the same fields, recursively, in both type stores."""
+    """Tell whether ``msgtype`` has the same fields, recursively, in both (rosbags' RIHS01)."""
     try:
-        ours = _closure(store.fielddefs, msgtype)
-        theirs = _closure(reference.fielddefs, msgtype)
+        return bool(store.hash_rihs01(msgtype) == reference.hash_rihs01(msgtype))
     except KeyError:
         return False
-    return {k: v[1] for k, v in ours.items()} == {k: v[1] for k, v in theirs.items()}
 
 
 def deserialize(store: Typestore, data: bytes, msgtype: str) -> Any:

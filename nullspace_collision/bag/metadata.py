@@ -1,66 +1,44 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """rosbag2's ``metadata.yaml``: read versions 4 to 9, write version 9 (the Jazzy layout).
 
-Version history (rosbag2): 4 added QoS profiles (a YAML string) and relative file paths,
-5 per-file information, 6 ``custom_data``, 7 ``type_description_hash``, 8 ``ros_distro``,
-9 QoS profiles as a YAML list with names (``reliable``) instead of integer enums. QoS enums
-are rosbags' (:mod:`rosbags.interfaces`), whose values are rmw's.
-
-rosbags parses this file only inside its directory reader, which also opens the storage and
-matches it against the metadata (and then yields nothing when their QoS differ); the reader
-here needs only ``version``, ``storage_identifier`` and ``relative_file_paths``, and takes
-topics and counts from the MCAP files, so this module parses the file on its own and names
-the key when one is wrong.
+QoS profiles are parsed and dumped by rosbags (:func:`rosbags.rosbag2.metadata.parse_qos`
+reads the YAML string of versions 4 to 8 and the list of version 9, integer enums or names;
+``dump_qos_v9`` writes the names). rosbags parses the rest of the file only inside its
+directory reader, which also opens the storage and then yields nothing when the QoS of file
+and metadata differ, so the few keys the reader needs are read here, naming the key when one
+is wrong.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-import enum
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from rosbags.interfaces import QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.rosbag2.errors import ReaderError
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 import yaml
 
 from ..exceptions import BagFormatError, InvalidValue
 
-__all__ = [
-    'DEFAULT_QOS',
-    'BagMetadata',
-    'FileInformation',
-    'TopicMetadata',
-    'dump_metadata',
-    'normalize_qos',
-    'qos_to_yaml',
-    'read_metadata',
-]
+__all__ = ['DEFAULT_QOS', 'BagMetadata', 'TopicMetadata', 'dump_yaml', 'normalize_qos',
+           'read_metadata']
 
 METADATA_FILE = 'metadata.yaml'
-_ROOT = 'rosbag2_bagfile_information'
-
-#: Oldest and newest metadata versions this module knows.
-OLDEST_VERSION = 4
+ROOT = 'rosbag2_bagfile_information'
 NEWEST_VERSION = 9
 
-#: rmw's "infinite" duration as rosbag2 writes it.
-_INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+_INFINITE = {'sec': 9223372036, 'nsec': 854775807}  # rmw's "infinite" duration
 
 #: The offered QoS that ``ros2 bag record`` writes for a default publisher (history and depth
 #: are not part of what DDS discovery reports, hence ``unknown`` and 0).
 DEFAULT_QOS: Mapping[str, Any] = MappingProxyType({
     'history': 'unknown', 'depth': 0, 'reliability': 'reliable', 'durability': 'volatile',
-    'deadline': dict(_INFINITE), 'lifespan': dict(_INFINITE), 'liveliness': 'automatic',
-    'liveliness_lease_duration': dict(_INFINITE), 'avoid_ros_namespace_conventions': False,
+    'deadline': _INFINITE, 'lifespan': _INFINITE, 'liveliness': 'automatic',
+    'liveliness_lease_duration': _INFINITE, 'avoid_ros_namespace_conventions': False,
 })
-
-_QOS_ENUMS: Mapping[str, type[enum.Enum]] = MappingProxyType({
-    'history': QosHistory, 'reliability': QosReliability, 'durability': QosDurability,
-    'liveliness': QosLiveliness,
-})
-_QOS_TIMES = ('deadline', 'lifespan', 'liveliness_lease_duration')
 
 
 class _Dumper(yaml.SafeDumper):
@@ -70,7 +48,8 @@ class _Dumper(yaml.SafeDumper):
         return True
 
 
-def _dump(doc: Any) -> str:
+def dump_yaml(doc: Any) -> str:
+    """Return ``doc`` as rosbag2 writes YAML: block style, keys in the given order."""
     return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
                      allow_unicode=True)
 
@@ -81,28 +60,16 @@ class TopicMetadata:
 
     name: str
     type: str
-    serialization_format: str = 'cdr'
-    offered_qos_profiles: tuple[Mapping[str, Any], ...] = ()
-    type_description_hash: str = ''
+    offered_qos_profiles: tuple[dict[str, Any], ...] = ()
     message_count: int = 0
-
-
-@dataclass(frozen=True)
-class FileInformation:
-    """One entry of ``files`` (version 5 and later); times [ns]."""
-
-    path: str
-    starting_time_ns: int
-    duration_ns: int
-    message_count: int
 
 
 @dataclass(frozen=True)
 class BagMetadata:
     """The content of a ``metadata.yaml`` (times [ns]; modes and formats lower case).
 
-    ``files`` is empty before version 5, ``custom_data`` before 6, ``ros_distro`` None
-    before 8.
+    ``files`` (the per-file entries, as dicts) is empty before version 5, ``custom_data``
+    before 6, ``ros_distro`` None before 8.
     """
 
     version: int
@@ -114,80 +81,39 @@ class BagMetadata:
     topics: tuple[TopicMetadata, ...] = ()
     compression_format: str = ''
     compression_mode: str = ''
-    files: tuple[FileInformation, ...] = ()
+    files: tuple[Mapping[str, Any], ...] = ()
     custom_data: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
     ros_distro: str | None = None
 
 
-def _qos_value(key: str, value: Any, where: str) -> Any:
-    if key in _QOS_ENUMS:
-        members = {m.name.lower(): m for m in _QOS_ENUMS[key]}
-        if isinstance(value, int) and not isinstance(value, bool):
-            return next((n for n, m in members.items() if m.value == value), 'unknown')
-        if not isinstance(value, str) or value.lower() not in members:
-            raise InvalidValue(where, repr(value), f'one of {", ".join(members)}')
-        return value.lower()
-    if key in _QOS_TIMES:
-        if (not isinstance(value, Mapping) or set(value) != {'sec', 'nsec'}
-                or not all(isinstance(v, int) and v >= 0 for v in value.values())):
-            raise InvalidValue(where, repr(value), '{sec: <int>, nsec: <int>}, both non-negative')
-        return {'sec': int(value['sec']), 'nsec': int(value['nsec'])}
-    if key == 'depth':
-        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-            raise InvalidValue(where, repr(value), 'a non-negative integer')
-        return value
-    if not isinstance(value, bool):  # avoid_ros_namespace_conventions
-        raise InvalidValue(where, repr(value), 'true or false')
-    return value
-
-
-def normalize_qos(profiles: Any, where: str = 'offered_qos_profiles') -> tuple[dict, ...]:
+def normalize_qos(profiles: Any, where: str) -> tuple[dict[str, Any], ...]:
     """Return QoS profiles in the version-9 form, whatever version wrote them.
 
     Args:
-        profiles: a YAML string (versions 4 to 8 and MCAP channel metadata), a list of
-            mappings (version 9), a single mapping, or empty. Integer enums become their
-            names; missing keys are taken from :data:`DEFAULT_QOS`.
+        profiles: a YAML string (versions 4 to 8, MCAP channel metadata), a list of mappings
+            (version 9), one mapping, or empty; missing keys are taken from
+            :data:`DEFAULT_QOS`.
         where: name of the field, for error messages.
 
-    Returns:
-        The profiles, each a dict with the nine keys of :data:`DEFAULT_QOS`.
-
     Raises:
-        InvalidValue: not YAML, not a list of mappings, an unknown key or enum name, a
-            malformed duration.
+        InvalidValue: not a list of QoS mappings, an unknown key or enum name (named).
     """
-    if isinstance(profiles, str):
-        try:
-            profiles = yaml.safe_load(profiles) if profiles.strip() else None
-        except yaml.YAMLError as err:
-            raise InvalidValue(where, 'unparsable YAML',
-                               f'a YAML list of QoS profiles ({err})') from err
-    if profiles is None:
-        return ()
-    if isinstance(profiles, Mapping):
-        profiles = [profiles]
-    if not isinstance(profiles, Sequence):
-        raise InvalidValue(where, repr(profiles), 'a list of QoS profiles')
-    out = []
-    for k, item in enumerate(profiles):
-        name = f'{where}[{k}]'
-        if not isinstance(item, Mapping):
-            raise InvalidValue(name, repr(item), 'a mapping of QoS policies')
-        unknown = sorted(set(item) - set(DEFAULT_QOS))
-        if unknown:
-            raise InvalidValue(f'{name}.{unknown[0]}', 'an unknown key',
-                               f'one of {", ".join(DEFAULT_QOS)}')
-        profile = {k: dict(v) if isinstance(v, Mapping) else v for k, v in DEFAULT_QOS.items()}
-        profile.update({key: _qos_value(key, value, f'{name}.{key}')
-                        for key, value in item.items()})
-        out.append(profile)
-    return tuple(out)
-
-
-def qos_to_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
-    """Serialize version-9 QoS profiles as rosbag2 stores them in MCAP channel metadata."""
-    return _dump([dict(p) for p in profiles]).strip() if profiles else ''
+    try:
+        items = yaml.safe_load(profiles) if isinstance(profiles, str) else profiles
+        items = [items] if isinstance(items, Mapping) else list(items or ())
+        merged = [{**DEFAULT_QOS, **item} for item in items]
+        out = tuple(dict(p) for p in dump_qos_v9(parse_qos(merged)))  # type: ignore[arg-type]
+    except (yaml.YAMLError, ReaderError, TypeError, KeyError, ValueError) as err:
+        raise InvalidValue(where, repr(profiles)[:80], f'a list of QoS profiles ({err})') from err
+    for k, (item, profile) in enumerate(zip(merged, out, strict=True)):
+        for key, value in item.items():
+            if key not in DEFAULT_QOS:
+                raise InvalidValue(f'{where}[{k}].{key}', 'an unknown key',
+                                   f'one of {", ".join(DEFAULT_QOS)}')
+            if isinstance(value, str) and value.lower() != profile[key]:
+                raise InvalidValue(f'{where}[{k}].{key}', repr(value), 'a name rmw knows '
+                                   '(keep_last, reliable, transient_local, automatic...)')
+    return out
 
 
 class _Node:
@@ -244,14 +170,14 @@ def read_metadata(path: str | Path) -> BagMetadata:
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
         msg = f'{path}: not valid YAML{where}: {getattr(err, "problem", None) or err}'
         raise BagFormatError(msg) from err
-    if not isinstance(doc, Mapping) or not isinstance(doc.get(_ROOT), Mapping):
-        msg = f'{path}: not a rosbag2 metadata file (no {_ROOT!r} mapping at the top)'
+    if not isinstance(doc, Mapping) or not isinstance(doc.get(ROOT), Mapping):
+        msg = f'{path}: not a rosbag2 metadata file (no {ROOT!r} mapping at the top)'
         raise BagFormatError(msg)
-    info = _Node(path, doc[_ROOT])
+    info = _Node(path, doc[ROOT])
     version = info.get('version', int)
-    if not OLDEST_VERSION <= version:
-        msg = (f'{path}: version is {version}, expected {OLDEST_VERSION} to {NEWEST_VERSION} '
-               f'(older bags predate MCAP storage)')
+    if version < 4:
+        msg = (f'{path}: version is {version}, expected 4 to {NEWEST_VERSION} (older bags '
+               f'predate MCAP storage)')
         raise BagFormatError(msg)
     storage = info.get('storage_identifier', str)
     files = info.get('relative_file_paths', list)
@@ -266,14 +192,8 @@ def read_metadata(path: str | Path) -> BagMetadata:
                                 f'{path}: {meta.where}offered_qos_profiles')
         except InvalidValue as err:
             raise BagFormatError(str(err)) from err
-        topics.append(TopicMetadata(
-            meta.get('name', str), meta.get('type', str),
-            meta.get('serialization_format', str, 'cdr'), qos,
-            meta.get('type_description_hash', str, ''), entry.get('message_count', int, 0)))
-    file_info = tuple(FileInformation(
-        f.get('path', str), f.ns('starting_time', 'nanoseconds_since_epoch'),
-        f.ns('duration', 'nanoseconds'), f.get('message_count', int, 0))
-        for f in info.items('files'))
+        topics.append(TopicMetadata(meta.get('name', str), meta.get('type', str), qos,
+                                    entry.get('message_count', int, 0)))
     custom = info.get('custom_data', dict, {})
     return BagMetadata(
         version=version, storage_identifier=storage, relative_file_paths=tuple(files),
@@ -281,45 +201,8 @@ def read_metadata(path: str | Path) -> BagMetadata:
         duration_ns=info.ns('duration', 'nanoseconds'),
         message_count=info.get('message_count', int, 0), topics=tuple(topics),
         compression_format=info.get('compression_format', str, '').lower(),
-        compression_mode=info.get('compression_mode', str, '').lower(), files=file_info,
+        compression_mode=info.get('compression_mode', str, '').lower(),
+        files=tuple(f.node for f in info.items('files')),
         custom_data=MappingProxyType({str(k): str(v) for k, v in custom.items()}),
         ros_distro=info.get('ros_distro', str, None),
     )
-
-
-def dump_metadata(metadata: BagMetadata, *, root: bool = True) -> str:
-    """Serialize metadata in the version-9 layout (keys in rosbag2's order).
-
-    Args:
-        metadata: what to write (its ``version`` is ignored: the output is version 9).
-        root: wrap in ``rosbag2_bagfile_information`` as ``metadata.yaml`` does; False gives
-            the inner mapping, as rosbag2 stores it in the MCAP ``rosbag2`` metadata record.
-
-    Returns:
-        The YAML text.
-    """
-    def times(start: int, duration: int) -> dict[str, Any]:
-        return {'starting_time': {'nanoseconds_since_epoch': int(start)},
-                'duration': {'nanoseconds': int(duration)}}
-
-    info = {
-        'version': NEWEST_VERSION, 'storage_identifier': metadata.storage_identifier,
-        'duration': {'nanoseconds': int(metadata.duration_ns)},
-        'starting_time': {'nanoseconds_since_epoch': int(metadata.starting_time_ns)},
-        'message_count': int(metadata.message_count),
-        'topics_with_message_count': [
-            {'topic_metadata': {
-                'name': t.name, 'type': t.type, 'serialization_format': t.serialization_format,
-                'offered_qos_profiles': [dict(p) for p in t.offered_qos_profiles],
-                'type_description_hash': t.type_description_hash},
-             'message_count': int(t.message_count)}
-            for t in metadata.topics],
-        'compression_format': metadata.compression_format,
-        'compression_mode': metadata.compression_mode,
-        'relative_file_paths': list(metadata.relative_file_paths),
-        'files': [{'path': f.path, **times(f.starting_time_ns, f.duration_ns),
-                   'message_count': int(f.message_count)} for f in metadata.files],
-        'custom_data': dict(metadata.custom_data) or None,
-        'ros_distro': metadata.ros_distro or '',
-    }
-    return _dump({_ROOT: info} if root else info)

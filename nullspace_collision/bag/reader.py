@@ -16,9 +16,10 @@ return whole topics as arrays.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 import contextlib
 from dataclasses import dataclass
+import functools
 import logging
 from pathlib import Path
 import re
@@ -26,47 +27,38 @@ import tempfile
 from types import MappingProxyType
 from typing import Any, Literal
 
-from mcap.records import Statistics
 import numpy as np
-from numpy.typing import NDArray
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 import zstandard
 
+from ..arrays import IntArray
 from ..exceptions import BagFormatError, InvalidValue
 from .arrays import (
     BASE_DTYPES,
     DEFAULT_FIELDS,
-    JOINT_STATE,
     JointStateArrays,
     TopicArrays,
     assemble_joint_states,
     attr,
     field_description,
     generic_joint_states,
-    readonly,
     to_array,
 )
-from .cdr import decode_joint_states, decode_scalars
+from .cdr import JOINT_STATE, decode_joint_states, decode_scalars
 from .definitions import bag_typestore, deserialize, jazzy_typestore, same_definition
 from .mcap_file import McapFile
 from .metadata import METADATA_FILE, NEWEST_VERSION, BagMetadata, read_metadata
 
-__all__ = [
-    'JOINT_STATE',
-    'Bag',
-    'JointStateArrays',
-    'TopicArrays',
-    'TopicInfo',
-    'open_bag',
-    'read_joint_states',
-    'read_topic_arrays',
-]
+__all__ = ['JOINT_STATE', 'Bag', 'JointStateArrays', 'TopicArrays', 'TopicInfo', 'open_bag',
+           'read_joint_states', 'read_topic_arrays']
 
 _LOG = logging.getLogger(__name__)
 
 #: Largest message payload accepted in ``message`` compression mode [byte].
 _MAX_MESSAGE = 1 << 30
+
+_MCAP_ONLY = 'this package reads MCAP bags only (convert with `ros2 bag convert` to storage mcap)'
 
 Decoder = Literal['auto', 'generic']
 
@@ -84,7 +76,7 @@ class TopicInfo:
     count: int
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Channel:
     """One MCAP channel of the bag (one topic in one file) and how to decode it."""
 
@@ -92,16 +84,13 @@ class _Channel:
     id: int
     topic: str
     msgtype: str
-    count: int
-    store: Typestore | None
+    store: Typestore  # the Jazzy store when the channel has a problem
     problem: str | None
 
 
 def _split_index(path: Path) -> tuple[str, int]:
     match = re.search(r'_(\d+)\.mcap$', path.name)
-    if match:
-        return path.name[:match.start()], int(match.group(1))
-    return path.name, -1
+    return (path.name[:match.start()], int(match.group(1))) if match else (path.name, -1)
 
 
 class Bag:
@@ -127,19 +116,14 @@ class Bag:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.metadata: BagMetadata | None = None
-        self._mcaps: list[McapFile] = []
         self._stack = contextlib.ExitStack()
         try:
             self.files = tuple(self._locate())
-            for file in self.files:
-                self._mcaps.append(self._stack.enter_context(McapFile(file)))
-            self._channels = self._index()
+            self._mcaps = [self._stack.enter_context(McapFile(f)) for f in self.files]
+            self._index()
         except BaseException:
             self.close()
             raise
-        self._summarize()
-
-    # -- opening --------------------------------------------------------------------------
 
     def _locate(self) -> list[Path]:
         path = self.path
@@ -150,105 +134,71 @@ class Bag:
             self.path = path = path.parent
         if path.is_file():
             if path.suffix == '.db3':
-                msg = (
-                    f'{path}: a sqlite3 rosbag2 file; this package reads MCAP bags only '
-                    f'(convert with `ros2 bag convert` to storage mcap)'
-                )
-                raise BagFormatError(msg)
+                raise BagFormatError(f'{path}: a sqlite3 rosbag2 file; {_MCAP_ONLY}')
             return [path]
-        if not path.is_dir():
-            msg = f'{path}: neither a bag directory nor an .mcap file'
-            raise BagFormatError(msg)
-        if not (path / METADATA_FILE).exists():
-            found = sorted(path.glob('*.mcap'), key=_split_index)
+        if not (path / METADATA_FILE).is_file():
+            found = sorted(path.glob('*.mcap'), key=_split_index) if path.is_dir() else []
             if not found:
-                msg = (
-                    f'{path}: not a bag: no {METADATA_FILE} and no .mcap file in the '
-                    f'directory'
-                )
+                msg = f'{path}: not a bag: no {METADATA_FILE} and no .mcap file in the directory'
                 raise BagFormatError(msg)
-            _LOG.warning(
-                '%s: no %s; reading the .mcap files in the directory: %s', path,
-                METADATA_FILE, ', '.join(f.name for f in found),
-            )
+            _LOG.warning('%s: no %s; reading the .mcap files in the directory: %s', path,
+                         METADATA_FILE, ', '.join(f.name for f in found))
             return found
-        self.metadata = metadata = read_metadata(path / METADATA_FILE)
-        if metadata.storage_identifier != 'mcap':
-            msg = (
-                f'{path / METADATA_FILE}: storage_identifier is '
-                f'{metadata.storage_identifier!r}; this package reads MCAP bags only '
-                f'(convert with `ros2 bag convert` to storage mcap)'
-            )
-            raise BagFormatError(msg)
-        if metadata.version > NEWEST_VERSION:
-            _LOG.warning(
-                '%s: metadata version %d is newer than the %d this reader knows; reading the '
-                'listed files anyway', path / METADATA_FILE, metadata.version, NEWEST_VERSION,
-            )
-        if not metadata.relative_file_paths:
-            msg = f'{path / METADATA_FILE}: relative_file_paths lists no file'
-            raise BagFormatError(msg)
+        meta_path = path / METADATA_FILE
+        self.metadata = meta = read_metadata(meta_path)
+        if meta.storage_identifier != 'mcap':
+            raise BagFormatError(f'{meta_path}: storage_identifier is '
+                                 f'{meta.storage_identifier!r}; {_MCAP_ONLY}')
+        if meta.version > NEWEST_VERSION:
+            _LOG.warning('%s: metadata version %d is newer than the %d this reader knows; '
+                         'reading the listed files anyway', meta_path, meta.version,
+                         NEWEST_VERSION)
+        if not meta.relative_file_paths:
+            raise BagFormatError(f'{meta_path}: relative_file_paths lists no file')
+        if meta.compression_mode not in ('', 'none', 'message', 'file'):
+            raise BagFormatError(f'{meta_path}: compression_mode is {meta.compression_mode!r}, '
+                                 f'expected empty, file or message')
+        if meta.compression_mode in ('message', 'file') and meta.compression_format != 'zstd':
+            raise BagFormatError(f'{meta_path}: compression_format is '
+                                 f'{meta.compression_format!r}; only zstd is supported')
         files = []
-        for name in metadata.relative_file_paths:
-            candidates = [path / name, path / Path(name).name]
-            found_file = next((c for c in candidates if c.is_file()), None)
+        for name in meta.relative_file_paths:
+            found_file = next((c for c in (path / name, path / Path(name).name) if c.is_file()),
+                              None)
             if found_file is None:
-                msg = (
-                    f'{path}: {name!r} is listed in {METADATA_FILE} but missing from the bag '
-                    f'directory'
-                )
-                raise BagFormatError(msg)
+                raise BagFormatError(f'{path}: {name!r} is listed in {METADATA_FILE} but missing '
+                                     f'from the bag directory')
             files.append(found_file)
-        if metadata.compression_mode == 'file':
-            return self._decompress_files(files)
-        if metadata.compression_mode not in ('', 'none', 'message'):
-            msg = (
-                f'{path / METADATA_FILE}: compression_mode is {metadata.compression_mode!r}, '
-                f'expected empty, file or message'
-            )
-            raise BagFormatError(msg)
-        return files
-
-    def _check_compression_format(self) -> None:
-        assert self.metadata is not None
-        if self.metadata.compression_format != 'zstd':
-            msg = (
-                f'{self.path / METADATA_FILE}: compression_format is '
-                f'{self.metadata.compression_format!r}; only zstd is supported'
-            )
-            raise BagFormatError(msg)
+        return self._decompress_files(files) if meta.compression_mode == 'file' else files
 
     def _decompress_files(self, files: list[Path]) -> list[Path]:
-        self._check_compression_format()
         tmp = Path(self._stack.enter_context(tempfile.TemporaryDirectory(prefix='bag-')))
         out = []
         for file in files:
-            target = tmp / file.name.removesuffix('.zstd')
+            out.append(tmp / file.name.removesuffix('.zstd'))
             try:
-                with open(file, 'rb') as src, open(target, 'wb') as dst:
+                with open(file, 'rb') as src, open(out[-1], 'wb') as dst:
                     zstandard.ZstdDecompressor().copy_stream(src, dst)
             except (OSError, zstandard.ZstdError) as err:
                 msg = f'{file}: the zstd-compressed storage file does not decompress: {err}'
                 raise BagFormatError(msg) from err
-            out.append(target)
         return out
 
-    def _index(self) -> list[_Channel]:
-        channels = []
+    def _index(self) -> None:
+        """Build the channels with their type stores, then topics, skipped and times."""
+        self._channels: list[_Channel] = []
         stores: dict[tuple[str, str, bytes], Typestore | str] = {}
-        self._stats: list[Statistics] = []
+        topics: dict[str, TopicInfo] = {}
+        skipped: dict[str, str] = {}
         for k, mcap in enumerate(self._mcaps):
-            stats = mcap.statistics
-            self._stats.append(stats)
             for channel in mcap.channels.values():
                 schema = mcap.schemas.get(channel.schema_id)
                 msgtype = schema.name if schema is not None else ''
-                problem = None
-                store = None
+                found: Typestore | str
                 if channel.message_encoding != 'cdr':
-                    problem = f'message encoding {channel.message_encoding!r} is not cdr'
+                    found = f'message encoding {channel.message_encoding!r} is not cdr'
                 elif schema is None:
-                    problem = f'channel {channel.id} of {mcap.path.name} has no schema'
+                    found = f'channel {channel.id} of {mcap.path.name} has no schema'
                 else:
                     key = (schema.name, schema.encoding, schema.data)
                     if key not in stores:
@@ -257,45 +207,27 @@ class Bag:
                         except BagFormatError as err:
                             stores[key] = str(err)
                     found = stores[key]
-                    if isinstance(found, str):
-                        problem = found
-                    else:
-                        store = found
-                channels.append(_Channel(
-                    k, channel.id, channel.topic, msgtype,
-                    stats.channel_message_counts.get(channel.id, 0), store, problem,
-                ))
-        return channels
-
-    def _summarize(self) -> None:
-        topics: dict[str, TopicInfo] = {}
-        skipped: dict[str, str] = {}
-        for channel in self._channels:
-            known = topics.get(channel.topic)
-            if known is None:
-                topics[channel.topic] = TopicInfo(channel.msgtype, channel.count)
-                continue
-            topics[channel.topic] = TopicInfo(known.msgtype, known.count + channel.count)
-            if channel.msgtype != known.msgtype:
-                skipped[channel.topic] = (
-                    f'the topic carries two types, {known.msgtype} and {channel.msgtype}'
-                )
-        for channel in self._channels:
-            if channel.problem and channel.topic not in skipped:
-                skipped[channel.topic] = channel.problem
+                problem, store = (found, jazzy_typestore()) if isinstance(found, str) else \
+                    (None, found)
+                self._channels.append(_Channel(k, channel.id, channel.topic, msgtype, store,
+                                               problem))
+                known = topics.get(channel.topic, TopicInfo(msgtype, 0))
+                topics[channel.topic] = TopicInfo(known.msgtype,
+                                                  known.count + mcap.counts.get(channel.id, 0))
+                if msgtype != known.msgtype:
+                    skipped[channel.topic] = (f'the topic carries two types, {known.msgtype} '
+                                              f'and {msgtype}')
+                if problem:
+                    skipped.setdefault(channel.topic, problem)
         self.topics: Mapping[str, TopicInfo] = MappingProxyType(topics)
         self.skipped: Mapping[str, str] = MappingProxyType(skipped)
-        busy = [stats for stats in self._stats if stats.message_count]
-        self.start_ns = int(min(s.message_start_time for s in busy)) if busy else 0
-        self.end_ns = int(max(s.message_end_time for s in busy)) if busy else 0
-        self.message_count = int(sum(s.message_count for s in self._stats))
+        busy = [m for m in self._mcaps if sum(m.counts.values())]
+        self.start_ns = int(min(m.start_ns for m in busy)) if busy else 0
+        self.end_ns = int(max(m.end_ns for m in busy)) if busy else 0
+        self.message_count = int(sum(sum(m.counts.values()) for m in self._mcaps))
         if skipped:
-            _LOG.info(
-                '%s: skipping %d topic(s) that cannot be decoded: %s', self.path, len(skipped),
-                '; '.join(f'{t}: {why}' for t, why in skipped.items()),
-            )
-
-    # -- life cycle -------------------------------------------------------------------------
+            _LOG.info('%s: skipping %d topic(s) that cannot be decoded: %s', self.path,
+                      len(skipped), '; '.join(f'{t}: {why}' for t, why in skipped.items()))
 
     def close(self) -> None:
         """Close the files (idempotent)."""
@@ -321,40 +253,36 @@ class Bag:
         """Latest minus earliest log time [s]."""
         return self.duration_ns * 1e-9
 
-    # -- messages ---------------------------------------------------------------------------
+    def _listing(self) -> str:
+        listing = ', '.join(f'{n} ({t.msgtype}, {t.count})' for n, t in self.topics.items())
+        return listing or '(no topic)'
+
+    def _topic(self, name: str, msgtype: str | None = None) -> str:
+        """Return ``name`` if the bag has it (of ``msgtype`` if given), else raise."""
+        if name not in self.topics:
+            msg = f'{self.path}: no topic {name!r}; the bag has: {self._listing()}'
+            raise BagFormatError(msg)
+        if msgtype is not None and self.topics[name].msgtype != msgtype:
+            msg = f'{self.path}: topic {name!r} is {self.topics[name].msgtype}, not {msgtype}'
+            raise BagFormatError(msg)
+        return name
 
     def _select(self, topics: Iterable[str] | None) -> list[_Channel]:
         if topics is None:
             return [c for c in self._channels if c.topic not in self.skipped]
-        if isinstance(topics, str):
-            topics = [topics]
-        wanted = list(topics)
-        for name in wanted:
-            if name not in self.topics:
-                msg = f'{self.path}: no topic {name!r}; the bag has: {self._listing()}'
-                raise BagFormatError(msg)
-            if name in self.skipped:
-                msg = f'{self.path}: topic {name!r} cannot be decoded: {self.skipped[name]}'
-                raise BagFormatError(msg)
-        return [c for c in self._channels if c.topic in set(wanted)]
-
-    def _listing(self) -> str:
-        if not self.topics:
-            return '(no topic)'
-        return ', '.join(f'{n} ({t.msgtype}, {t.count})' for n, t in self.topics.items())
+        wanted = {self._topic(name) for name in ([topics] if isinstance(topics, str) else topics)}
+        for name in sorted(wanted & set(self.skipped)):
+            raise BagFormatError(f'{self.path}: topic {name!r} cannot be decoded: '
+                                 f'{self.skipped[name]}')
+        return [c for c in self._channels if c.topic in wanted]
 
     def _raw(self, channels: Sequence[_Channel]) -> Iterator[tuple[_Channel, int, bytes]]:
         if not self._mcaps and self.files:
-            msg = f'{self.path}: the bag is closed'
-            raise BagFormatError(msg)
+            raise BagFormatError(f'{self.path}: the bag is closed')
         compressed = self.metadata is not None and self.metadata.compression_mode == 'message'
-        if compressed:
-            self._check_compression_format()
         for k, mcap in enumerate(self._mcaps):
             by_id = {c.id: c for c in channels if c.file == k}
-            if not by_id:
-                continue
-            for channel_id, log_time, data in mcap.messages(by_id):
+            for channel_id, log_time, data in mcap.messages(by_id) if by_id else ():
                 if compressed:
                     data = _decompress_message(data, mcap.path, log_time)
                 yield by_id[channel_id], log_time, data
@@ -397,37 +325,36 @@ class Bag:
                 not decode (names file, topic and log time).
         """
         for channel, log_time, data in self._raw(self._select(topics)):
-            yield channel.topic, channel.msgtype, log_time, self._decode(channel, log_time, data)
+            yield channel.topic, channel.msgtype, log_time, _decode(
+                channel, data, functools.partial(self._where, channel), log_time)
 
-    def _decode(self, channel: _Channel, log_time: int, data: bytes) -> Any:
-        assert channel.store is not None
-        try:
-            return deserialize(channel.store, data, channel.msgtype)
-        except BagFormatError as err:
-            msg = (
-                f'{self.files[channel.file]}: the message logged at {log_time} ns on '
-                f'{channel.topic}: {err}'
-            )
-            raise BagFormatError(msg) from err
+    def _where(self, channel: _Channel, log_time: int, what: str = 'message') -> str:
+        return (f'{self.files[channel.file]}: the {what} logged at {log_time} ns on '
+                f'{channel.topic}')
 
-    def _collect(self, topic: str) -> tuple[list[_Channel], NDArray[np.int64], list[bytes],
-                                            NDArray[np.int64]]:
+    def _collect(self, topic: str) -> tuple[list[_Channel], IntArray, list[bytes], list[int]]:
         """Return a topic's channels, log times, payloads and each payload's channel index."""
         channels = self._select([topic])
+        index = {id(c): k for k, c in enumerate(channels)}
         times: list[int] = []
         payloads: list[bytes] = []
         which: list[int] = []
-        index = {id(c): k for k, c in enumerate(channels)}
         for channel, log_time, data in self._raw(channels):
             times.append(log_time)
             payloads.append(data)
             which.append(index[id(channel)])
         try:
-            stamps = np.array(times, dtype=np.int64)
+            return channels, np.array(times, dtype=np.int64), payloads, which
         except OverflowError as err:
             msg = f'{self.path}: topic {topic}: a log time is past 2**63 ns (corrupt file)'
             raise BagFormatError(msg) from err
-        return channels, stamps, payloads, np.array(which, dtype=np.int64)
+
+
+def _decode(channel: _Channel, data: bytes, where: Callable[[int], str], key: int) -> Any:
+    try:
+        return deserialize(channel.store, data, channel.msgtype)
+    except BagFormatError as err:
+        raise BagFormatError(f'{where(key)}: {err}') from err
 
 
 def _decompress_message(data: bytes, path: Path, log_time: int) -> bytes:
@@ -460,33 +387,20 @@ def open_bag(path: str | Path) -> Bag:
 
 
 def _opened(source: str | Path | Bag) -> contextlib.AbstractContextManager[Bag]:
-    if isinstance(source, Bag):
-        return contextlib.nullcontext(source)
-    return open_bag(source)
+    return contextlib.nullcontext(source) if isinstance(source, Bag) else open_bag(source)
 
 
 def _joint_state_topic(bag: Bag, topic: str | None) -> str:
     if topic is not None:
-        if topic not in bag.topics:
-            msg = f'{bag.path}: no topic {topic!r}; the bag has: {bag._listing()}'
-            raise BagFormatError(msg)
-        if bag.topics[topic].msgtype != JOINT_STATE:
-            msg = (
-                f'{bag.path}: topic {topic!r} is {bag.topics[topic].msgtype}, not '
-                f'{JOINT_STATE}'
-            )
-            raise BagFormatError(msg)
-        return topic
+        return bag._topic(topic, JOINT_STATE)
     found = [n for n, t in bag.topics.items() if t.msgtype == JOINT_STATE]
     if not found:
         msg = f'{bag.path}: no {JOINT_STATE} topic; the bag has: {bag._listing()}'
         raise BagFormatError(msg)
     if len(found) == 1:
         return found[0]
-    for rule in (
-        lambda n: n.startswith('/xarm/') and n.endswith('joint_states'),
-        lambda n: n.rsplit('/', 1)[-1] == 'joint_states',
-    ):
+    for rule in (lambda n: n.startswith('/xarm/') and n.endswith('joint_states'),
+                 lambda n: n.rsplit('/', 1)[-1] == 'joint_states'):
         preferred = [n for n in found if rule(n)]
         if len(preferred) == 1:
             _LOG.info('%s: reading joint states from %s (of %s)', bag.path, preferred[0],
@@ -495,11 +409,19 @@ def _joint_state_topic(bag: Bag, topic: str | None) -> str:
         if preferred:
             found = preferred
             break
-    msg = (
-        f'{bag.path}: several {JOINT_STATE} topics ({", ".join(found)}); pass topic= to '
-        f'choose one'
-    )
+    msg = (f'{bag.path}: several {JOINT_STATE} topics ({", ".join(found)}); pass topic= to '
+           f'choose one')
     raise BagFormatError(msg)
+
+
+def _check_decoder(decoder: str) -> None:
+    if decoder not in ('auto', 'generic'):
+        raise InvalidValue('decoder', repr(decoder), "'auto' or 'generic'")
+
+
+def _standard(channels: Sequence[_Channel], msgtype: str) -> bool:
+    """Tell whether every channel's definition of ``msgtype`` is the Jazzy one."""
+    return all(same_definition(c.store, jazzy_typestore(), msgtype) for c in channels)
 
 
 def read_joint_states(
@@ -534,11 +456,9 @@ def read_joint_states(
             malformed message, a corrupt file.
         InvalidValue: ``joint_names`` has duplicates or non-strings, ``decoder`` unknown.
     """
-    if decoder not in ('auto', 'generic'):
-        raise InvalidValue('decoder', repr(decoder), "'auto' or 'generic'")
-    wanted = None
-    if joint_names is not None:
-        wanted = tuple(joint_names)
+    _check_decoder(decoder)
+    wanted = None if joint_names is None else tuple(joint_names)
+    if wanted is not None:
         if isinstance(joint_names, str) or not all(isinstance(n, str) for n in wanted):
             raise InvalidValue('joint_names', repr(joint_names), 'a sequence of joint names')
         if len(set(wanted)) != len(wanted):
@@ -547,27 +467,18 @@ def read_joint_states(
     with _opened(source) as bag:
         name = _joint_state_topic(bag, topic)
         channels, times, payloads, which = bag._collect(name)
-        files, source_path = bag.files, bag.path
 
-    def describe(i: int) -> str:
-        channel = channels[int(which[i])]
-        return (
-            f'{files[channel.file]}: the {JOINT_STATE} message logged at {int(times[i])} ns '
-            f'on {name}'
-        )
+        def describe(i: int) -> str:
+            return bag._where(channels[which[i]], int(times[i]), f'{JOINT_STATE} message')
 
-    fast = decoder == 'auto' and all(
-        c.store is not None and same_definition(c.store, jazzy_typestore(), JOINT_STATE)
-        for c in channels
-    )
-    if fast:
-        blocks, others = decode_joint_states(payloads, describe)
-    else:
-        blocks, others = [], list(range(len(payloads)))
-    stores = [_store(channels[int(k)]) for k in which]
-    blocks += generic_joint_states(stores, payloads, others, describe)
-    return assemble_joint_states(name, blocks, times, wanted, describe,
-                                 f'{source_path}: topic {name}')
+        if decoder == 'auto' and _standard(channels, JOINT_STATE):
+            blocks, others = decode_joint_states(payloads, describe)
+        else:
+            blocks, others = [], list(range(len(payloads)))
+        stores = [channels[k].store for k in which]
+        blocks += generic_joint_states(stores, payloads, others, describe)
+        return assemble_joint_states(name, blocks, times, wanted, describe,
+                                     f'{bag.path}: topic {name}')
 
 
 def read_topic_arrays(
@@ -601,70 +512,32 @@ def read_topic_arrays(
         InvalidValue: no default field for the type, a field that does not exist or cannot
             become an array, ``decoder`` unknown.
     """
-    if decoder not in ('auto', 'generic'):
-        raise InvalidValue('decoder', repr(decoder), "'auto' or 'generic'")
+    _check_decoder(decoder)
     with _opened(source) as bag:
-        if topic not in bag.topics:
-            msg = f'{bag.path}: no topic {topic!r}; the bag has: {bag._listing()}'
-            raise BagFormatError(msg)
-        msgtype = bag.topics[topic].msgtype
-        defaulted = field is None
-        if field is None:
-            if msgtype not in DEFAULT_FIELDS:
-                raise InvalidValue(
-                    'field', 'None', f'a field of {msgtype} (no default for this type; '
-                    f'defaults exist for {", ".join(sorted(DEFAULT_FIELDS))})',
-                )
-            field = DEFAULT_FIELDS[msgtype]
+        msgtype = bag.topics[bag._topic(topic)].msgtype
+        if field is None and msgtype not in DEFAULT_FIELDS:
+            raise InvalidValue('field', 'None', f'a field of {msgtype} (no default for this '
+                               f'type; defaults exist for {", ".join(sorted(DEFAULT_FIELDS))})')
+        path = DEFAULT_FIELDS[msgtype] if field is None else field
         channels, times, payloads, which = bag._collect(topic)
-        files = bag.files
-    order = np.argsort(times, kind='stable')
-    store = channels[0].store if channels else jazzy_typestore()
-    assert store is not None
-    try:
-        desc = field_description(store, msgtype, field)
-    except InvalidValue as err:
-        if defaulted:
-            msg = (
-                f'{files[0]}: topic {topic}: the bag\'s definition of {msgtype} lacks the '
-                f'usual field {field!r} ({err})'
-            )
-            raise BagFormatError(msg) from err
-        raise
-
-    def describe(i: int) -> str:
-        channel = channels[int(which[i])]
-        return f'{files[channel.file]}: the message logged at {int(times[i])} ns on {topic}'
-
-    values = None
-    scalar = desc[0] == Nodetype.BASE and desc[1][0] in BASE_DTYPES
-    if (scalar and decoder == 'auto' and len(store.fielddefs[msgtype][1]) == 1
-            and all(c.store is not None and same_definition(c.store, jazzy_typestore(), msgtype)
-                    for c in channels)):
-        values = decode_scalars(payloads, np.dtype(BASE_DTYPES[desc[1][0]]), describe)
-    if values is None:
-        values = _decode_field(channels, which, payloads, msgtype, field, desc, describe)
-    return TopicArrays(readonly(times[order].copy()), readonly(np.asarray(values)[order]))
-
-
-def _decode_field(channels: Sequence[Any], which: Any, payloads: Sequence[bytes], msgtype: str,
-                  field: str, desc: Any, describe: Any) -> Any:
-    """Return ``field`` of every message decoded with rosbags, as one array."""
-    decoded = []
-    for i, payload in enumerate(payloads):
-        channel = channels[int(which[i])]
-        assert channel.store is not None
+        store = channels[0].store if channels else jazzy_typestore()
         try:
-            message = deserialize(channel.store, payload, msgtype)
-        except BagFormatError as err:
-            msg = f'{describe(i)}: {err}'
+            desc = field_description(store, msgtype, path)
+        except InvalidValue as err:
+            if field is not None:
+                raise
+            msg = (f'{bag.files[0]}: topic {topic}: the bag\'s definition of {msgtype} lacks '
+                   f'the usual field {path!r} ({err})')
             raise BagFormatError(msg) from err
-        decoded.append(attr(message, field))
-    return to_array(decoded, desc, field, describe)
 
+        def describe(i: int) -> str:
+            return bag._where(channels[which[i]], int(times[i]))
 
-
-
-def _store(channel: _Channel) -> Typestore:
-    assert channel.store is not None
-    return channel.store
+        if (desc[0] == Nodetype.BASE and desc[1][0] in BASE_DTYPES and decoder == 'auto'
+                and len(store.fielddefs[msgtype][1]) == 1 and _standard(channels, msgtype)):
+            values = decode_scalars(payloads, np.dtype(BASE_DTYPES[desc[1][0]]), describe)
+            if values is not None:
+                return TopicArrays.sorted(times, values)
+        decoded = [attr(_decode(channels[which[i]], p, describe, i), path)
+                   for i, p in enumerate(payloads)]
+        return TopicArrays.sorted(times, to_array(decoded, desc, path, describe))

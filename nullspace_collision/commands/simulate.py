@@ -289,7 +289,7 @@ def write_bag(run: SimRun, path: str | Path, *, truth: Sequence[str] | None = No
         InvalidValue: the path exists and is not an empty directory, or an unknown topic key.
         BagFormatError: it cannot be written.
     """
-    from ..bag.messages import encode_joint_states
+    from ..bag.cdr import encode_joint_states
     from ..bag.writer import BagWriter
 
     keys = list(TRUTH_TOPICS) if truth is None else list(truth)
