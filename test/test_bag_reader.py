@@ -540,6 +540,17 @@ def test_fast_path_equals_rosbags_on_any_joint_state(names, frame, fields, sec, 
             np.testing.assert_array_equal(got[1], want)
 
 
+def test_fields_longer_or_shorter_than_the_names_are_a_bag_format_error(tmp_path):
+    """A position with fewer values than names is a BagFormatError naming it, on both paths."""
+    message = js_message(T0, ['a', 'b', 'c'], [1.0, 2.0])
+    with BagWriter(tmp_path / 'b') as bag:
+        bag.add_topic('/joint_states', JS)
+        bag.write('/joint_states', T0, cdr(message))
+    for decoder in ('auto', 'generic'):
+        with pytest.raises(BagFormatError, match=f'logged at {T0} ns.*position has 2 values'):
+            read_joint_states(tmp_path / 'b', decoder=decoder)
+
+
 def test_fast_path_groups_layouts_and_big_endian_goes_generic(tmp_path):
     """Messages of several layouts and big-endian CDR decode the same on both paths."""
     entries, _ = shuffled_entries(30, seed=11)

@@ -34,17 +34,6 @@ BASE_DTYPES: Mapping[str, str] = MappingProxyType({
     'int64': 'int64', 'uint64': 'uint64', 'float32': 'float32', 'float64': 'float64',
 })
 
-#: Composite types flattened to fixed columns: type -> the attribute paths, in order.
-_LINEAR = ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y', 'angular.z')
-_VECTORS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    'geometry_msgs/msg/Vector3': ('x', 'y', 'z'),
-    'geometry_msgs/msg/Point': ('x', 'y', 'z'),
-    'geometry_msgs/msg/Quaternion': ('x', 'y', 'z', 'w'),
-    'geometry_msgs/msg/Wrench': ('force.x', 'force.y', 'force.z',
-                                 'torque.x', 'torque.y', 'torque.z'),
-    'geometry_msgs/msg/Twist': _LINEAR,
-    'geometry_msgs/msg/Accel': _LINEAR,
-})
 _TIMES = ('builtin_interfaces/msg/Time', 'builtin_interfaces/msg/Duration')
 
 #: Field read when none is given.
@@ -218,7 +207,20 @@ def field_description(store: Typestore, msgtype: str, field: str) -> tuple[Any, 
     return desc
 
 
-def to_array(decoded: list[Any], desc: tuple[Any, ...], field: str, describe: Describe) -> Any:
+def _numbers(store: Typestore, msgtype: str, prefix: str = '') -> list[str] | None:
+    """Return the dotted paths of a message's numeric leaves, or None if one is not a number."""
+    paths: list[str] = []
+    for name, (kind, detail) in store.fielddefs[msgtype][1]:
+        inner = _numbers(store, str(detail), f'{prefix}{name}.') if kind == Nodetype.NAME else \
+            [f'{prefix}{name}'] if kind == Nodetype.BASE and detail[0] in BASE_DTYPES else None
+        if inner is None:
+            return None
+        paths += inner
+    return paths
+
+
+def to_array(store: Typestore, decoded: list[Any], desc: tuple[Any, ...], field: str,
+             describe: Describe) -> Any:
     """Stack decoded field values into an array (see read_topic_arrays for the mapping).
 
     Raises:
@@ -233,9 +235,10 @@ def to_array(decoded: list[Any], desc: tuple[Any, ...], field: str, describe: De
     if kind == Nodetype.NAME and detail in _TIMES:
         return np.array([v.sec * 1_000_000_000 + v.nanosec for v in decoded],
                         dtype=np.int64).reshape(count)
-    if kind == Nodetype.NAME and detail in _VECTORS:
-        return np.array([[float(attr(v, p)) for p in _VECTORS[detail]] for v in decoded],
-                        dtype=np.float64).reshape(count, len(_VECTORS[detail]))
+    paths = _numbers(store, detail) if kind == Nodetype.NAME else None
+    if paths:
+        return np.array([[float(attr(v, p)) for p in paths] for v in decoded],
+                        dtype=np.float64).reshape(count, len(paths))
     inner = detail[0] if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) else None
     if inner is not None and inner[0] == Nodetype.BASE and inner[1][0] in BASE_DTYPES:
         dtype = BASE_DTYPES[inner[1][0]]
@@ -246,6 +249,5 @@ def to_array(decoded: list[Any], desc: tuple[Any, ...], field: str, describe: De
                    f'message has {rows[0].size}; a varying length cannot be an array')
             raise BagFormatError(msg)
         return np.array(rows, dtype=dtype).reshape(count, rows[0].size if rows else 0)
-    supported = 'primitives, Time/Duration, ' + ', '.join(t.rsplit('/', 1)[-1] for t in _VECTORS)
-    raise InvalidValue('field', repr(field), f'a field of a type that maps to an array '
-                       f'({supported}, numeric arrays)')
+    raise InvalidValue('field', repr(field), 'a field that maps to an array (a number, a '
+                       'string, Time/Duration, a message of numbers, a numeric array)')

@@ -125,6 +125,8 @@ def joint_state_layout(data: bytes) -> JointStateLayout | None:
         string(name)
     floats = []
     for values in (message.position, message.velocity, message.effort):
+        if len(values) not in (0, len(message.name)):
+            return None  # rosbags' path names the field
         skip(4, 4)
         if len(values):
             skip(0, 8)

@@ -2,21 +2,17 @@
 """Read rosbag2 MCAP bags as users have them: split, compressed, with unrelated topics.
 
 A bag is a directory with ``metadata.yaml`` (versions 4 to 9) and the ``.mcap`` files it lists,
-or a bare ``.mcap`` file. The reader opens the listed MCAP files with the ``mcap`` library
-(:mod:`.mcap_file`) and takes topics, types and counts from them, never from
-``metadata.yaml`` (rosbags' directory reader matches the two and silently yields nothing when
-their QoS differ, which happens with bags written by rosbag2 itself).
-
-Messages are decoded with a rosbags type store built from the definition stored in the bag
-(the MCAP schema, ``ros2msg`` or ``ros2idl``), so a bag decodes as it was recorded. JointState
-and the std_msgs scalar types also have a numpy fast path (:mod:`.cdr`), used when the bag's
-definition equals the standard one; :func:`read_joint_states` and :func:`read_topic_arrays`
-return whole topics as arrays.
+or a bare ``.mcap`` file. Topics, types and counts come from the MCAP files (:mod:`.mcap_file`),
+never from ``metadata.yaml``: rosbags' directory reader matches the two and silently yields
+nothing when their QoS differ, which happens with bags written by rosbag2 itself. Messages
+decode with a rosbags type store built from the bag's own definitions (:mod:`.definitions`);
+:func:`read_joint_states` and :func:`read_topic_arrays` return whole topics as arrays, through
+the numpy fast paths of :mod:`.cdr` when the bag's definition is the standard one.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 import contextlib
 from dataclasses import dataclass
 import functools
@@ -25,14 +21,13 @@ from pathlib import Path
 import re
 import tempfile
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 import zstandard
 
-from ..arrays import IntArray
 from ..exceptions import BagFormatError, InvalidValue
 from .arrays import (
     BASE_DTYPES,
@@ -54,43 +49,32 @@ __all__ = ['JOINT_STATE', 'Bag', 'JointStateArrays', 'TopicArrays', 'TopicInfo',
            'read_joint_states', 'read_topic_arrays']
 
 _LOG = logging.getLogger(__name__)
-
-#: Largest message payload accepted in ``message`` compression mode [byte].
-_MAX_MESSAGE = 1 << 30
-
+_MAX_MESSAGE = 1 << 30  # largest payload accepted in ``message`` compression mode [byte]
 _MCAP_ONLY = 'this package reads MCAP bags only (convert with `ros2 bag convert` to storage mcap)'
-
-Decoder = Literal['auto', 'generic']
 
 
 @dataclass(frozen=True)
 class TopicInfo:
-    """A topic of a bag.
-
-    Attributes:
-        msgtype: message type, ``pkg/msg/Type``.
-        count: number of messages.
-    """
+    """A topic of a bag: its message type (``pkg/msg/Type``) and number of messages."""
 
     msgtype: str
     count: int
 
 
-@dataclass(frozen=True)
-class _Channel:
-    """One MCAP channel of the bag (one topic in one file) and how to decode it."""
+class _Channel(NamedTuple):
+    """One MCAP channel (one topic in one file), its type store and why it cannot decode."""
 
     file: int
     id: int
     topic: str
     msgtype: str
-    store: Typestore  # the Jazzy store when the channel has a problem
+    store: Typestore
     problem: str | None
 
 
-def _split_index(path: Path) -> tuple[str, int]:
-    match = re.search(r'_(\d+)\.mcap$', path.name)
-    return (path.name[:match.start()], int(match.group(1))) if match else (path.name, -1)
+def _split_order(path: Path) -> tuple[str, int]:
+    match = re.fullmatch(r'(.*)_(\d+)\.mcap', path.name)
+    return (match[1], int(match[2])) if match else (path.name, -1)
 
 
 class Bag:
@@ -100,12 +84,9 @@ class Bag:
         path: what was opened (bag directory or ``.mcap`` file).
         files: the MCAP files, in order.
         metadata: the parsed ``metadata.yaml``, or None for a bare ``.mcap``.
-        topics: topic name -> :class:`TopicInfo`, every topic of every file (also the
-            skipped ones).
-        skipped: topic name -> why its messages cannot be decoded (also logged once, at
-            INFO level, when the bag is opened).
-        start_ns: earliest log time [ns] (0 for an empty bag).
-        end_ns: latest log time [ns] (0 for an empty bag).
+        topics: topic name -> :class:`TopicInfo`, every topic of every file.
+        skipped: topic name -> why its messages cannot be decoded (logged once, at INFO).
+        start_ns, end_ns: earliest and latest log time [ns] (0 for an empty bag).
         message_count: number of messages.
 
     Raises:
@@ -126,94 +107,83 @@ class Bag:
             raise
 
     def _locate(self) -> list[Path]:
-        path = self.path
+        path = self.path = self.path.parent if self.path.name == METADATA_FILE else self.path
         if not path.exists():
-            msg = f'{path}: no such bag (neither a bag directory nor an .mcap file exists there)'
-            raise BagFormatError(msg)
-        if path.is_file() and path.name == METADATA_FILE:
-            self.path = path = path.parent
+            raise BagFormatError(f'{path}: no such bag (neither a bag directory nor an .mcap '
+                                 f'file exists there)')
         if path.is_file():
             if path.suffix == '.db3':
                 raise BagFormatError(f'{path}: a sqlite3 rosbag2 file; {_MCAP_ONLY}')
             return [path]
-        if not (path / METADATA_FILE).is_file():
-            found = sorted(path.glob('*.mcap'), key=_split_index) if path.is_dir() else []
+        meta_path = path / METADATA_FILE
+        if not meta_path.is_file():
+            found = sorted(path.glob('*.mcap'), key=_split_order)
             if not found:
-                msg = f'{path}: not a bag: no {METADATA_FILE} and no .mcap file in the directory'
-                raise BagFormatError(msg)
+                raise BagFormatError(f'{path}: not a bag: no {METADATA_FILE} and no .mcap file '
+                                     f'in the directory')
             _LOG.warning('%s: no %s; reading the .mcap files in the directory: %s', path,
                          METADATA_FILE, ', '.join(f.name for f in found))
             return found
-        meta_path = path / METADATA_FILE
         self.metadata = meta = read_metadata(meta_path)
-        if meta.storage_identifier != 'mcap':
-            raise BagFormatError(f'{meta_path}: storage_identifier is '
-                                 f'{meta.storage_identifier!r}; {_MCAP_ONLY}')
+        mode = meta.compression_mode
+        for bad, why in (
+                (meta.storage_identifier != 'mcap',
+                 f'storage_identifier is {meta.storage_identifier!r}; {_MCAP_ONLY}'),
+                (not meta.relative_file_paths, 'relative_file_paths lists no file'),
+                (mode not in ('', 'none', 'message', 'file'),
+                 f'compression_mode is {mode!r}, expected empty, file or message'),
+                (mode in ('message', 'file') and meta.compression_format != 'zstd',
+                 f'compression_format is {meta.compression_format!r}; only zstd is supported')):
+            if bad:
+                raise BagFormatError(f'{meta_path}: {why}')
         if meta.version > NEWEST_VERSION:
-            _LOG.warning('%s: metadata version %d is newer than the %d this reader knows; '
-                         'reading the listed files anyway', meta_path, meta.version,
-                         NEWEST_VERSION)
-        if not meta.relative_file_paths:
-            raise BagFormatError(f'{meta_path}: relative_file_paths lists no file')
-        if meta.compression_mode not in ('', 'none', 'message', 'file'):
-            raise BagFormatError(f'{meta_path}: compression_mode is {meta.compression_mode!r}, '
-                                 f'expected empty, file or message')
-        if meta.compression_mode in ('message', 'file') and meta.compression_format != 'zstd':
-            raise BagFormatError(f'{meta_path}: compression_format is '
-                                 f'{meta.compression_format!r}; only zstd is supported')
+            _LOG.warning('%s: metadata version %d is newer than %d; reading the listed files '
+                         'anyway', meta_path, meta.version, NEWEST_VERSION)
         files = []
         for name in meta.relative_file_paths:
-            found_file = next((c for c in (path / name, path / Path(name).name) if c.is_file()),
-                              None)
-            if found_file is None:
+            found = [c for c in (path / name, path / Path(name).name) if c.is_file()]
+            if not found:
                 raise BagFormatError(f'{path}: {name!r} is listed in {METADATA_FILE} but missing '
                                      f'from the bag directory')
-            files.append(found_file)
-        return self._decompress_files(files) if meta.compression_mode == 'file' else files
+            files.append(found[0])
+        return self._decompress(files) if mode == 'file' else files
 
-    def _decompress_files(self, files: list[Path]) -> list[Path]:
+    def _decompress(self, files: list[Path]) -> list[Path]:
+        """Return the storage files of ``file`` compression mode, decompressed (zstd)."""
         tmp = Path(self._stack.enter_context(tempfile.TemporaryDirectory(prefix='bag-')))
-        out = []
         for file in files:
-            out.append(tmp / file.name.removesuffix('.zstd'))
             try:
-                with open(file, 'rb') as src, open(out[-1], 'wb') as dst:
+                with open(file, 'rb') as src, open(tmp / file.stem, 'wb') as dst:
                     zstandard.ZstdDecompressor().copy_stream(src, dst)
             except (OSError, zstandard.ZstdError) as err:
                 msg = f'{file}: the zstd-compressed storage file does not decompress: {err}'
                 raise BagFormatError(msg) from err
-        return out
+        return [tmp / f.stem for f in files]
 
     def _index(self) -> None:
-        """Build the channels with their type stores, then topics, skipped and times."""
+        """Give each channel its type store; list topics, skipped topics and times."""
         self._channels: list[_Channel] = []
-        stores: dict[tuple[str, str, bytes], Typestore | str] = {}
         topics: dict[str, TopicInfo] = {}
         skipped: dict[str, str] = {}
         for k, mcap in enumerate(self._mcaps):
             for channel in mcap.channels.values():
                 schema = mcap.schemas.get(channel.schema_id)
-                msgtype = schema.name if schema is not None else ''
-                found: Typestore | str
-                if channel.message_encoding != 'cdr':
-                    found = f'message encoding {channel.message_encoding!r} is not cdr'
-                elif schema is None:
-                    found = f'channel {channel.id} of {mcap.path.name} has no schema'
-                else:
-                    key = (schema.name, schema.encoding, schema.data)
-                    if key not in stores:
-                        try:
-                            stores[key] = bag_typestore(*key)
-                        except BagFormatError as err:
-                            stores[key] = str(err)
-                    found = stores[key]
-                problem, store = (found, jazzy_typestore()) if isinstance(found, str) else \
-                    (None, found)
+                msgtype, store, problem = schema.name if schema else '', jazzy_typestore(), None
+                try:
+                    if channel.message_encoding != 'cdr':
+                        raise BagFormatError(f'message encoding {channel.message_encoding!r} '
+                                             f'is not cdr')
+                    if schema is None:
+                        raise BagFormatError(f'channel {channel.id} of {mcap.path.name} has no '
+                                             f'schema')
+                    store = bag_typestore(schema.name, schema.encoding, schema.data)
+                except BagFormatError as err:
+                    problem = str(err)
                 self._channels.append(_Channel(k, channel.id, channel.topic, msgtype, store,
                                                problem))
                 known = topics.get(channel.topic, TopicInfo(msgtype, 0))
-                topics[channel.topic] = TopicInfo(known.msgtype,
-                                                  known.count + mcap.counts.get(channel.id, 0))
+                topics[channel.topic] = TopicInfo(
+                    known.msgtype, known.count + mcap.counts.get(channel.id, 0))
                 if msgtype != known.msgtype:
                     skipped[channel.topic] = (f'the topic carries two types, {known.msgtype} '
                                               f'and {msgtype}')
@@ -222,8 +192,8 @@ class Bag:
         self.topics: Mapping[str, TopicInfo] = MappingProxyType(topics)
         self.skipped: Mapping[str, str] = MappingProxyType(skipped)
         busy = [m for m in self._mcaps if sum(m.counts.values())]
-        self.start_ns = int(min(m.start_ns for m in busy)) if busy else 0
-        self.end_ns = int(max(m.end_ns for m in busy)) if busy else 0
+        self.start_ns = int(min((m.start_ns for m in busy), default=0))
+        self.end_ns = int(max((m.end_ns for m in busy), default=0))
         self.message_count = int(sum(sum(m.counts.values()) for m in self._mcaps))
         if skipped:
             _LOG.info('%s: skipping %d topic(s) that cannot be decoded: %s', self.path,
@@ -254,113 +224,115 @@ class Bag:
         return self.duration_ns * 1e-9
 
     def _listing(self) -> str:
-        listing = ', '.join(f'{n} ({t.msgtype}, {t.count})' for n, t in self.topics.items())
-        return listing or '(no topic)'
+        return ', '.join(f'{n} ({t.msgtype}, {t.count})' for n, t in self.topics.items()) or \
+            '(no topic)'
 
     def _topic(self, name: str, msgtype: str | None = None) -> str:
         """Return ``name`` if the bag has it (of ``msgtype`` if given), else raise."""
         if name not in self.topics:
-            msg = f'{self.path}: no topic {name!r}; the bag has: {self._listing()}'
-            raise BagFormatError(msg)
+            raise BagFormatError(f'{self.path}: no topic {name!r}; the bag has: '
+                                 f'{self._listing()}')
         if msgtype is not None and self.topics[name].msgtype != msgtype:
-            msg = f'{self.path}: topic {name!r} is {self.topics[name].msgtype}, not {msgtype}'
-            raise BagFormatError(msg)
+            raise BagFormatError(f'{self.path}: topic {name!r} is {self.topics[name].msgtype}, '
+                                 f'not {msgtype}')
         return name
 
-    def _select(self, topics: Iterable[str] | None) -> list[_Channel]:
+    def _raw(self, topics: Iterable[str] | None) -> Iterator[tuple[_Channel, int, bytes]]:
+        """Yield ``(channel, log_time_ns, cdr)`` of ``topics`` (None: all that decode)."""
         if topics is None:
-            return [c for c in self._channels if c.topic not in self.skipped]
-        wanted = {self._topic(name) for name in ([topics] if isinstance(topics, str) else topics)}
-        for name in sorted(wanted & set(self.skipped)):
-            raise BagFormatError(f'{self.path}: topic {name!r} cannot be decoded: '
-                                 f'{self.skipped[name]}')
-        return [c for c in self._channels if c.topic in wanted]
-
-    def _raw(self, channels: Sequence[_Channel]) -> Iterator[tuple[_Channel, int, bytes]]:
+            wanted = set(self.topics) - set(self.skipped)
+        else:
+            wanted = {self._topic(n) for n in ([topics] if isinstance(topics, str) else topics)}
+            for name in sorted(wanted & set(self.skipped)):
+                raise BagFormatError(f'{self.path}: topic {name!r} cannot be decoded: '
+                                     f'{self.skipped[name]}')
         if not self._mcaps and self.files:
             raise BagFormatError(f'{self.path}: the bag is closed')
         compressed = self.metadata is not None and self.metadata.compression_mode == 'message'
         for k, mcap in enumerate(self._mcaps):
-            by_id = {c.id: c for c in channels if c.file == k}
+            by_id = {c.id: c for c in self._channels if c.file == k and c.topic in wanted}
             for channel_id, log_time, data in mcap.messages(by_id) if by_id else ():
-                if compressed:
-                    data = _decompress_message(data, mcap.path, log_time)
-                yield by_id[channel_id], log_time, data
+                yield by_id[channel_id], log_time, _decompress(data, mcap.path, log_time) \
+                    if compressed else data
 
     def raw_messages(
         self, topics: Iterable[str] | None = None,
     ) -> Iterator[tuple[str, str, int, bytes]]:
-        """Yield serialized messages, in file order (files in order, each as stored).
+        """Yield ``(topic, msgtype, log_time_ns, cdr)`` in file order (files in order).
 
-        Args:
-            topics: topic names to read; None for every topic that can be decoded.
-
-        Yields:
-            ``(topic, msgtype, log_time_ns, cdr)``; ``cdr`` is what a ROS 2 publisher sends
-            (an rclpy publisher can publish it as is).
+        ``cdr`` is what a ROS 2 publisher sends (an rclpy publisher can publish it as is).
+        ``topics`` are the topic names to read; None for every topic that can be decoded.
 
         Raises:
             BagFormatError: a topic is unknown or skipped; a file is corrupt.
         """
-        for channel, log_time, data in self._raw(self._select(topics)):
+        for channel, log_time, data in self._raw(topics):
             yield channel.topic, channel.msgtype, log_time, data
 
     def messages(
         self, topics: Iterable[str] | None = None,
     ) -> Iterator[tuple[str, str, int, Any]]:
-        """Yield decoded messages, in file order (files in order, each as stored).
+        """Yield ``(topic, msgtype, log_time_ns, message)`` like :meth:`raw_messages`, decoded.
 
         Messages are rosbags dataclasses built from the bag's own definitions; primitive
         arrays are numpy arrays.
-
-        Args:
-            topics: topic names to read; None for every topic that can be decoded (the
-                others are listed in :attr:`skipped`).
-
-        Yields:
-            ``(topic, msgtype, log_time_ns, message)``.
 
         Raises:
             BagFormatError: a topic is unknown or skipped; a file is corrupt; a message does
                 not decode (names file, topic and log time).
         """
-        for channel, log_time, data in self._raw(self._select(topics)):
+        for channel, log_time, data in self._raw(topics):
             yield channel.topic, channel.msgtype, log_time, _decode(
                 channel, data, functools.partial(self._where, channel), log_time)
 
     def _where(self, channel: _Channel, log_time: int, what: str = 'message') -> str:
-        return (f'{self.files[channel.file]}: the {what} logged at {log_time} ns on '
-                f'{channel.topic}')
+        return f'{self.files[channel.file]}: the {what} logged at {log_time} ns on {channel.topic}'
 
-    def _collect(self, topic: str) -> tuple[list[_Channel], IntArray, list[bytes], list[int]]:
-        """Return a topic's channels, log times, payloads and each payload's channel index."""
-        channels = self._select([topic])
-        index = {id(c): k for k, c in enumerate(channels)}
+    def _collect(self, topic: str, what: str) -> _Topic:
+        """Return every message of ``topic``, undecoded, with what names them in errors."""
         times: list[int] = []
         payloads: list[bytes] = []
-        which: list[int] = []
-        for channel, log_time, data in self._raw(channels):
+        channels: list[_Channel] = []
+        for channel, log_time, data in self._raw([topic]):
             times.append(log_time)
             payloads.append(data)
-            which.append(index[id(channel)])
+            channels.append(channel)
         try:
-            return channels, np.array(times, dtype=np.int64), payloads, which
+            stamps = np.array(times, dtype=np.int64)
         except OverflowError as err:
             msg = f'{self.path}: topic {topic}: a log time is past 2**63 ns (corrupt file)'
             raise BagFormatError(msg) from err
+        own = [c for c in self._channels if c.topic == topic]
+        return _Topic(stamps, payloads, channels, own,
+                      lambda i: self._where(channels[i], times[i], what))
 
 
-def _decode(channel: _Channel, data: bytes, where: Callable[[int], str], key: int) -> Any:
+class _Topic(NamedTuple):
+    """The messages of one topic as :meth:`Bag._collect` gathers them."""
+
+    times: Any
+    payloads: list[bytes]
+    channels: list[_Channel]  # the channel of each message
+    own: list[_Channel]  # the topic's channels
+    describe: Any  # message index -> where it is, for error messages
+
+    def standard(self, msgtype: str) -> bool:
+        """Tell whether every channel's definition of ``msgtype`` is the Jazzy one."""
+        return all(same_definition(c.store, jazzy_typestore(), msgtype) for c in self.own)
+
+
+def _decode(channel: _Channel, data: bytes, where: Any, key: int) -> Any:
     try:
         return deserialize(channel.store, data, channel.msgtype)
     except BagFormatError as err:
         raise BagFormatError(f'{where(key)}: {err}') from err
 
 
-def _decompress_message(data: bytes, path: Path, log_time: int) -> bytes:
+def _decompress(data: bytes, path: Path, log_time: int) -> bytes:
+    """Return a message of ``message`` compression mode, decompressed (zstd, at most 1 GiB)."""
     try:
-        reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
-        out = reader.read(_MAX_MESSAGE + 1)
+        out = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True).read(
+            _MAX_MESSAGE + 1)
     except zstandard.ZstdError as err:
         msg = f'{path}: the message logged at {log_time} ns does not decompress: {err}'
         raise BagFormatError(msg) from err
@@ -371,14 +343,11 @@ def _decompress_message(data: bytes, path: Path, log_time: int) -> bytes:
 
 
 def open_bag(path: str | Path) -> Bag:
-    """Open a rosbag2 MCAP bag for reading.
+    """Open a rosbag2 MCAP bag for reading; use it as a context manager.
 
     Args:
         path: a bag directory (with ``metadata.yaml``, or only ``.mcap`` files), its
             ``metadata.yaml``, or a bare ``.mcap`` file.
-
-    Returns:
-        The open :class:`Bag`; use it as a context manager.
 
     Raises:
         BagFormatError: the path is missing, is not a bag, or a file is truncated or corrupt.
@@ -386,7 +355,9 @@ def open_bag(path: str | Path) -> Bag:
     return Bag(path)
 
 
-def _opened(source: str | Path | Bag) -> contextlib.AbstractContextManager[Bag]:
+def _opened(source: str | Path | Bag, decoder: str) -> contextlib.AbstractContextManager[Bag]:
+    if decoder not in ('auto', 'generic'):
+        raise InvalidValue('decoder', repr(decoder), "'auto' or 'generic'")
     return contextlib.nullcontext(source) if isinstance(source, Bag) else open_bag(source)
 
 
@@ -395,8 +366,8 @@ def _joint_state_topic(bag: Bag, topic: str | None) -> str:
         return bag._topic(topic, JOINT_STATE)
     found = [n for n, t in bag.topics.items() if t.msgtype == JOINT_STATE]
     if not found:
-        msg = f'{bag.path}: no {JOINT_STATE} topic; the bag has: {bag._listing()}'
-        raise BagFormatError(msg)
+        raise BagFormatError(f'{bag.path}: no {JOINT_STATE} topic; the bag has: '
+                             f'{bag._listing()}')
     if len(found) == 1:
         return found[0]
     for rule in (lambda n: n.startswith('/xarm/') and n.endswith('joint_states'),
@@ -409,27 +380,13 @@ def _joint_state_topic(bag: Bag, topic: str | None) -> str:
         if preferred:
             found = preferred
             break
-    msg = (f'{bag.path}: several {JOINT_STATE} topics ({", ".join(found)}); pass topic= to '
-           f'choose one')
-    raise BagFormatError(msg)
-
-
-def _check_decoder(decoder: str) -> None:
-    if decoder not in ('auto', 'generic'):
-        raise InvalidValue('decoder', repr(decoder), "'auto' or 'generic'")
-
-
-def _standard(channels: Sequence[_Channel], msgtype: str) -> bool:
-    """Tell whether every channel's definition of ``msgtype`` is the Jazzy one."""
-    return all(same_definition(c.store, jazzy_typestore(), msgtype) for c in channels)
+    raise BagFormatError(f'{bag.path}: several {JOINT_STATE} topics ({", ".join(found)}); pass '
+                         f'topic= to choose one')
 
 
 def read_joint_states(
-    source: str | Path | Bag,
-    topic: str | None = None,
-    joint_names: Sequence[str] | None = None,
-    *,
-    decoder: Decoder = 'auto',
+    source: str | Path | Bag, topic: str | None = None,
+    joint_names: Sequence[str] | None = None, *, decoder: Literal['auto', 'generic'] = 'auto',
 ) -> JointStateArrays:
     """Read a sensor_msgs/JointState topic into arrays, matching joints by name.
 
@@ -444,8 +401,7 @@ def read_joint_states(
         joint_names: columns to return, in this order; None for every joint seen, in order
             of first appearance.
         decoder: ``auto`` uses the numpy fast path when the bag's JointState definition is
-            the standard one (and rosbags for the rest); ``generic`` decodes every message
-            with rosbags.
+            the standard one (rosbags for the rest); ``generic`` decodes all with rosbags.
 
     Returns:
         :class:`JointStateArrays`, rows sorted by log time (stable).
@@ -456,34 +412,27 @@ def read_joint_states(
             malformed message, a corrupt file.
         InvalidValue: ``joint_names`` has duplicates or non-strings, ``decoder`` unknown.
     """
-    _check_decoder(decoder)
     wanted = None if joint_names is None else tuple(joint_names)
-    if wanted is not None:
-        if isinstance(joint_names, str) or not all(isinstance(n, str) for n in wanted):
-            raise InvalidValue('joint_names', repr(joint_names), 'a sequence of joint names')
-        if len(set(wanted)) != len(wanted):
-            dup = next(n for n in wanted if wanted.count(n) > 1)
-            raise InvalidValue('joint_names', f'{dup!r} given twice', 'distinct names')
-    with _opened(source) as bag:
+    if wanted is not None and (isinstance(joint_names, str)
+                               or not all(isinstance(n, str) for n in wanted)):
+        raise InvalidValue('joint_names', repr(joint_names), 'a sequence of joint names')
+    if wanted is not None and len(set(wanted)) != len(wanted):
+        dup = next(n for n in wanted if wanted.count(n) > 1)
+        raise InvalidValue('joint_names', f'{dup!r} given twice', 'distinct names')
+    with _opened(source, decoder) as bag:
         name = _joint_state_topic(bag, topic)
-        channels, times, payloads, which = bag._collect(name)
-
-        def describe(i: int) -> str:
-            return bag._where(channels[which[i]], int(times[i]), f'{JOINT_STATE} message')
-
-        if decoder == 'auto' and _standard(channels, JOINT_STATE):
-            blocks, others = decode_joint_states(payloads, describe)
-        else:
-            blocks, others = [], list(range(len(payloads)))
-        stores = [channels[k].store for k in which]
-        blocks += generic_joint_states(stores, payloads, others, describe)
-        return assemble_joint_states(name, blocks, times, wanted, describe,
+        got = bag._collect(name, f'{JOINT_STATE} message')
+        blocks, others = decode_joint_states(got.payloads, got.describe) \
+            if decoder == 'auto' and got.standard(JOINT_STATE) else ([], range(len(got.times)))
+        blocks += generic_joint_states([c.store for c in got.channels], got.payloads, others,
+                                       got.describe)
+        return assemble_joint_states(name, blocks, got.times, wanted, got.describe,
                                      f'{bag.path}: topic {name}')
 
 
 def read_topic_arrays(
     source: str | Path | Bag, topic: str, *, field: str | None = None,
-    decoder: Decoder = 'auto',
+    decoder: Literal['auto', 'generic'] = 'auto',
 ) -> TopicArrays:
     """Read one field of every message of a topic into an array.
 
@@ -493,8 +442,8 @@ def read_topic_arrays(
 
     - a primitive -> (N,) of its type (``bool``, ``int32``, ``float64``...; ``string`` -> str);
     - ``builtin_interfaces/Time`` or ``Duration`` -> int64 [ns] (e.g. ``header.stamp``);
-    - ``Vector3``/``Point`` -> (N, 3) xyz, ``Quaternion`` -> (N, 4) xyzw,
-      ``Wrench`` -> (N, 6) force then torque [N, N·m], ``Twist``/``Accel`` -> (N, 6);
+    - a message of numbers -> (N, k), its numbers in field order: ``Vector3``/``Point`` xyz,
+      ``Quaternion`` xyzw, ``Wrench`` force then torque [N, N·m], ``Twist``/``Accel``;
     - a numeric array or sequence -> (N, k) (every message must have the same length).
 
     Args:
@@ -512,15 +461,14 @@ def read_topic_arrays(
         InvalidValue: no default field for the type, a field that does not exist or cannot
             become an array, ``decoder`` unknown.
     """
-    _check_decoder(decoder)
-    with _opened(source) as bag:
+    with _opened(source, decoder) as bag:
         msgtype = bag.topics[bag._topic(topic)].msgtype
         if field is None and msgtype not in DEFAULT_FIELDS:
             raise InvalidValue('field', 'None', f'a field of {msgtype} (no default for this '
                                f'type; defaults exist for {", ".join(sorted(DEFAULT_FIELDS))})')
         path = DEFAULT_FIELDS[msgtype] if field is None else field
-        channels, times, payloads, which = bag._collect(topic)
-        store = channels[0].store if channels else jazzy_typestore()
+        got = bag._collect(topic, 'message')
+        store = got.own[0].store if got.own else jazzy_typestore()
         try:
             desc = field_description(store, msgtype, path)
         except InvalidValue as err:
@@ -529,15 +477,12 @@ def read_topic_arrays(
             msg = (f'{bag.files[0]}: topic {topic}: the bag\'s definition of {msgtype} lacks '
                    f'the usual field {path!r} ({err})')
             raise BagFormatError(msg) from err
-
-        def describe(i: int) -> str:
-            return bag._where(channels[which[i]], int(times[i]))
-
         if (desc[0] == Nodetype.BASE and desc[1][0] in BASE_DTYPES and decoder == 'auto'
-                and len(store.fielddefs[msgtype][1]) == 1 and _standard(channels, msgtype)):
-            values = decode_scalars(payloads, np.dtype(BASE_DTYPES[desc[1][0]]), describe)
+                and len(store.fielddefs[msgtype][1]) == 1 and got.standard(msgtype)):
+            values = decode_scalars(got.payloads, np.dtype(BASE_DTYPES[desc[1][0]]),
+                                    got.describe)
             if values is not None:
-                return TopicArrays.sorted(times, values)
-        decoded = [attr(_decode(channels[which[i]], p, describe, i), path)
-                   for i, p in enumerate(payloads)]
-        return TopicArrays.sorted(times, to_array(decoded, desc, path, describe))
+                return TopicArrays.sorted(got.times, values)
+        decoded = [attr(_decode(got.channels[i], p, got.describe, i), path)
+                   for i, p in enumerate(got.payloads)]
+        return TopicArrays.sorted(got.times, to_array(store, decoded, desc, path, got.describe))
