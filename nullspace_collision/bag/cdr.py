@@ -62,12 +62,9 @@ _MAX_STAMP_NS = (2**31 - 1) * 10**9 + 999_999_999
 class JointStateLayout(NamedTuple):
     """Where the fields of one serialized JointState are.
 
-    Attributes:
-        names: the ``name`` field.
-        frame_id: ``header.frame_id``.
-        floats: ``(byte offset, count)`` of position, velocity and effort.
-        spans: ``(start, stop)`` byte ranges other than the stamp and the floats; two
-            messages with equal bytes there have the same layout.
+    ``floats`` holds ``(byte offset, count)`` of position, velocity and effort; ``spans`` the
+    ``(start, stop)`` byte ranges other than the stamp and the floats: two messages with equal
+    bytes there have the same layout.
     """
 
     names: tuple[str, ...]
@@ -80,13 +77,9 @@ class JointStateLayout(NamedTuple):
 class JointStateBlock:
     """Decoded JointState messages that share joint names, in input order.
 
-    Attributes:
-        index: positions of these messages in the decoded sequence, shape (k,).
-        names: joint names, the columns of the arrays.
-        stamp_ns: ``header.stamp`` [ns], int64 (k,).
-        position: [rad] (k, n), or None when these messages carry no position.
-        velocity: [rad/s] (k, n) or None.
-        effort: (k, n) or None (motor current [A] or torque [N·m], as published).
+    ``index`` holds their positions in the decoded sequence (k,); ``stamp_ns`` is
+    ``header.stamp`` [ns] (k,); position [rad], velocity [rad/s] and effort (as published)
+    are (k, n) in the order of ``names``, or None when these messages leave the field empty.
     """
 
     index: IntArray
@@ -100,9 +93,8 @@ class JointStateBlock:
 def joint_state_layout(data: bytes) -> JointStateLayout | None:
     """Return the layout of one serialized JointState, decoded by rosbags.
 
-    Returns:
-        The layout, or None when the message is not little-endian CDR or its float arrays are
-        not where XCDR1 puts them (then rosbags decodes it).
+    None when the message is not little-endian CDR, its float arrays are not where XCDR1 puts
+    them, or not as long as its names (then rosbags' path decodes it).
 
     Raises:
         BagFormatError: rosbags cannot decode the message.
@@ -126,7 +118,7 @@ def joint_state_layout(data: bytes) -> JointStateLayout | None:
     floats = []
     for values in (message.position, message.velocity, message.effort):
         if len(values) not in (0, len(message.name)):
-            return None  # rosbags' path names the field
+            return None
         skip(4, 4)
         if len(values):
             skip(0, 8)
@@ -151,11 +143,7 @@ def _message(index: int) -> str:
 def decode_joint_states(
     payloads: Sequence[bytes], describe: Callable[[int], str] = _message,
 ) -> tuple[list[JointStateBlock], list[int]]:
-    """Decode serialized JointState messages in bulk.
-
-    Args:
-        payloads: serialized messages (CDR with encapsulation header).
-        describe: names message ``k`` in error messages.
+    """Decode serialized JointState messages (CDR) in bulk; ``describe(k)`` names message k.
 
     Returns:
         ``(blocks, others)``: the decoded messages grouped by layout, and the indices of the
@@ -209,18 +197,13 @@ def _slice(rows: NDArray[np.uint8], index: IntArray, layout: JointStateLayout) -
 def decode_scalars(
     payloads: Sequence[bytes], dtype: np.dtype, describe: Callable[[int], str] = _message,
 ) -> NDArray | None:
-    """Decode messages made of one primitive field (std_msgs Bool, Int32, Float64 ...).
-
-    Args:
-        payloads: serialized messages (CDR with encapsulation header).
-        dtype: numpy dtype of the field (its little-endian form is read).
-        describe: names message ``k`` in error messages.
+    """Decode messages (CDR) made of one primitive field of ``dtype`` (std_msgs Bool...).
 
     Returns:
         The values, shape (N,), or None when a message is not little-endian CDR.
 
     Raises:
-        BagFormatError: a message is too short for the field.
+        BagFormatError: a message is too short for the field (named by ``describe``).
     """
     dtype = np.dtype(dtype)
     size = dtype.itemsize

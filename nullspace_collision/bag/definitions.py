@@ -1,15 +1,15 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Message definitions: rosbags type stores built from the text a bag carries.
+"""Message definitions as rosbags type stores: the bag's own for reading, Jazzy's for writing.
 
-Reading decodes every message with a type store built from the bag's own definition (the MCAP
-Schema record), so a bag is read as it was written even when its types differ from the
-installed ones. Writing takes definitions from rosbags' bundled ROS 2 Jazzy type store, which
-needs no ROS installation and gives the same text on every machine.
+A bag decodes with the definition it carries (the MCAP Schema record), so it reads as it was
+written even when its types differ from the installed ones; the types that definition refers
+to but lacks are the Jazzy ones. Writing takes the text of rosbags' bundled ROS 2 Jazzy store,
+the same on every machine and without a ROS installation.
 """
 
 from __future__ import annotations
 
-from functools import cache
+from functools import cache, lru_cache
 from typing import Any
 
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
@@ -17,13 +17,8 @@ from rosbags.typesys.store import Typestore
 
 from ..exceptions import BagFormatError, InvalidValue
 
-__all__ = [
-    'bag_typestore',
-    'deserialize',
-    'jazzy_typestore',
-    'message_definition',
-    'same_definition',
-]
+__all__ = ['bag_typestore', 'deserialize', 'jazzy_typestore', 'message_definition',
+           'same_definition']
 
 
 @cache
@@ -33,44 +28,39 @@ def jazzy_typestore() -> Typestore:
 
 
 def message_definition(msgtype: str) -> str:
-    """Return the ros2msg text of a standard type with its dependencies (MCAP convention).
+    """Return the ros2msg text of a Jazzy type with its dependencies (the MCAP convention).
 
     Raises:
         InvalidValue: the type is not one of the ROS 2 Jazzy types that rosbags knows.
     """
-    store = jazzy_typestore()
-    if msgtype not in store.fielddefs:
-        raise InvalidValue(
-            'msgtype', repr(msgtype),
-            'a ROS 2 Jazzy message type known to rosbags (pkg/msg/Type), or pass msgdef',
-        )
-    return str(store.generate_msgdef(msgtype, ros_version=2)[0])
+    if msgtype not in jazzy_typestore().fielddefs:
+        raise InvalidValue('msgtype', repr(msgtype), 'a ROS 2 Jazzy message type known to '
+                           'rosbags (pkg/msg/Type), or pass msgdef')
+    return str(jazzy_typestore().generate_msgdef(msgtype, ros_version=2)[0])
 
 
+@lru_cache(maxsize=256)
 def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
-    """Build a type store from a bag's definition of ``msgtype``.
-
-    Types the definition refers to but does not contain are the Jazzy ones (a bag may hold a
-    bare ``.msg`` text); an empty definition means the Jazzy type.
+    """Build a type store from a bag's definition of ``msgtype`` (empty: the Jazzy type).
 
     Args:
         msgtype: the type name, ``pkg/msg/Type``.
-        encoding: the schema encoding, ``ros2msg``, ``ros2idl`` or empty.
+        encoding: the schema encoding, ``ros2msg`` or ``ros2idl``.
         data: the definition text (UTF-8).
 
     Raises:
-        BagFormatError: the definition does not parse, or it refers to a type that neither it
-            nor the Jazzy store defines; the message says which.
+        BagFormatError: the definition does not parse, or refers to a type that neither it
+            nor the Jazzy store defines (the message says which).
     """
     jazzy = jazzy_typestore()
+    if not data.strip() and msgtype in jazzy.fielddefs:
+        return jazzy
     if not data.strip():
-        if msgtype in jazzy.fielddefs:
-            return jazzy
-        msg = f'the bag holds no definition of {msgtype} and it is not a ROS 2 Jazzy type'
-        raise BagFormatError(msg)
+        raise BagFormatError(f'the bag holds no definition of {msgtype} and it is not a ROS 2 '
+                             f'Jazzy type')
     if encoding not in ('ros2msg', 'ros2idl', 'omgidl'):
-        msg = f'unsupported definition encoding {encoding!r} (expected ros2msg or ros2idl)'
-        raise BagFormatError(msg)
+        raise BagFormatError(f'unsupported definition encoding {encoding!r} (expected ros2msg '
+                             f'or ros2idl)')
     try:
         text = data.decode('utf-8')
         types = get_types_from_msg(text, msgtype) if encoding == 'ros2msg' else \
@@ -79,8 +69,7 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
         msg = f'the bag\'s {encoding} definition of {msgtype} does not parse: {err}'
         raise BagFormatError(msg) from err
     if msgtype not in types:
-        msg = f'the bag\'s definition named {msgtype} does not define {msgtype}'
-        raise BagFormatError(msg)
+        raise BagFormatError(f'the bag\'s definition named {msgtype} does not define {msgtype}')
     store = get_typestore(Stores.EMPTY)
     store.fielddefs.update({k: v for k, v in jazzy.fielddefs.items() if k not in types})
     store.types.update({k: jazzy.types[k] for k in store.fielddefs})
@@ -91,8 +80,7 @@ def bag_typestore(msgtype: str, encoding: str, data: bytes) -> Typestore:
         msg = f'the bag\'s definition of {msgtype} refers to unknown type {err.args[0]}'
         raise BagFormatError(msg) from err
     except Exception as err:
-        msg = f'the bag\'s definition of {msgtype} is inconsistent: {err}'
-        raise BagFormatError(msg) from err
+        raise BagFormatError(f'the bag\'s definition of {msgtype} is inconsistent: {err}') from err
     return store
 
 
@@ -116,13 +104,12 @@ def deserialize(store: Typestore, data: bytes, msgtype: str) -> Any:
         BagFormatError: not CDR, or the bytes do not decode as ``msgtype``.
     """
     if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-        msg = f'not CDR (encapsulation header {bytes(data[:4]).hex() or "missing"})'
-        raise BagFormatError(msg)
+        header = bytes(data[:4]).hex() or 'missing'
+        raise BagFormatError(f'not CDR (encapsulation header {header})')
     try:
         msgdef = store.get_msgdef(msgtype)
         func = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
-        message, _ = func(memoryview(data)[4:], 0, msgdef.cls, store)
+        return func(memoryview(data)[4:], 0, msgdef.cls, store)[0]
     except Exception as err:  # struct.error, IndexError, UnicodeDecodeError, ValueError...
         msg = f'does not decode as {msgtype} ({type(err).__name__}: {err})'
         raise BagFormatError(msg) from err
-    return message

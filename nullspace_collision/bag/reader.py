@@ -343,11 +343,10 @@ def _decompress(data: bytes, path: Path, log_time: int) -> bytes:
 
 
 def open_bag(path: str | Path) -> Bag:
-    """Open a rosbag2 MCAP bag for reading; use it as a context manager.
+    """Open a bag for reading; use it as a context manager.
 
-    Args:
-        path: a bag directory (with ``metadata.yaml``, or only ``.mcap`` files), its
-            ``metadata.yaml``, or a bare ``.mcap`` file.
+    ``path`` is a bag directory (with ``metadata.yaml``, or only ``.mcap`` files), its
+    ``metadata.yaml`` or a bare ``.mcap``.
 
     Raises:
         BagFormatError: the path is missing, is not a bag, or a file is truncated or corrupt.
@@ -388,28 +387,22 @@ def read_joint_states(
     source: str | Path | Bag, topic: str | None = None,
     joint_names: Sequence[str] | None = None, *, decoder: Literal['auto', 'generic'] = 'auto',
 ) -> JointStateArrays:
-    """Read a sensor_msgs/JointState topic into arrays, matching joints by name.
+    """Read a sensor_msgs/JointState topic into arrays, rows by log time, joints by name.
 
     Messages may reorder their names, carry extra joints (a gripper) or leave a field empty;
     each value lands in the column of its joint name, and NaN marks what a message lacks.
 
     Args:
         source: a bag path (see :func:`open_bag`) or an open :class:`Bag`.
-        topic: the JointState topic. None picks the only one; if there are several, the one
-            under ``/xarm/`` ending in ``joint_states``, else the only one named
-            ``.../joint_states``; otherwise it is an error that lists them.
-        joint_names: columns to return, in this order; None for every joint seen, in order
-            of first appearance.
+        topic: the topic; None picks the only one, else the one under ``/xarm/`` ending in
+            ``joint_states``, else the only ``.../joint_states``, else it is an error.
+        joint_names: the columns, in order; None for every joint seen, in order of appearance.
         decoder: ``auto`` uses the numpy fast path when the bag's JointState definition is
             the standard one (rosbags for the rest); ``generic`` decodes all with rosbags.
 
-    Returns:
-        :class:`JointStateArrays`, rows sorted by log time (stable).
-
     Raises:
-        BagFormatError: no JointState topic (lists the topics), several and none preferred,
-            requested joints missing from every message (lists them and those present), a
-            malformed message, a corrupt file.
+        BagFormatError: no JointState topic or several (lists them), requested joints in no
+            message (lists those present), a malformed message, a corrupt file.
         InvalidValue: ``joint_names`` has duplicates or non-strings, ``decoder`` unknown.
     """
     wanted = None if joint_names is None else tuple(joint_names)
@@ -434,27 +427,14 @@ def read_topic_arrays(
     source: str | Path | Bag, topic: str, *, field: str | None = None,
     decoder: Literal['auto', 'generic'] = 'auto',
 ) -> TopicArrays:
-    """Read one field of every message of a topic into an array.
+    """Read one field of every message of a topic: ``(log_time_ns, values)``, by log time.
 
-    The default field suits the package's topics: ``data`` of the std_msgs scalars
-    (``Bool`` of ground truth and detector, ``Int32`` command number, ``Float64`` norm),
-    ``wrench`` of ``WrenchStamped``. Any dotted path works: the leaf becomes
-
-    - a primitive -> (N,) of its type (``bool``, ``int32``, ``float64``...; ``string`` -> str);
-    - ``builtin_interfaces/Time`` or ``Duration`` -> int64 [ns] (e.g. ``header.stamp``);
-    - a message of numbers -> (N, k), its numbers in field order: ``Vector3``/``Point`` xyz,
-      ``Quaternion`` xyzw, ``Wrench`` force then torque [N, N·m], ``Twist``/``Accel``;
-    - a numeric array or sequence -> (N, k) (every message must have the same length).
-
-    Args:
-        source: a bag path (see :func:`open_bag`) or an open :class:`Bag`.
-        topic: the topic name.
-        field: dotted path of the field; None for the type's default (see above).
-        decoder: ``auto`` uses a numpy fast path for std_msgs scalars whose definition is
-            the standard one; ``generic`` decodes every message with rosbags.
-
-    Returns:
-        :class:`TopicArrays` ``(log_time_ns, values)``, rows sorted by log time (stable).
+    The leaf of the dotted ``field`` becomes: a primitive -> (N,) of its type (``string`` ->
+    str); ``Time``/``Duration`` -> int64 [ns] (``header.stamp``); a message of numbers ->
+    (N, k) in field order (``Vector3`` xyz, ``Quaternion`` xyzw, ``Wrench`` force then torque
+    [N, N·m]); a numeric array -> (N, k). ``field`` None takes the type's default: ``data`` of
+    the std_msgs scalars, ``wrench`` of ``WrenchStamped``... ``decoder`` ``auto`` reads std_msgs
+    scalars of the standard definition with numpy, ``generic`` decodes all with rosbags.
 
     Raises:
         BagFormatError: unknown or undecodable topic, a malformed message, a corrupt file.

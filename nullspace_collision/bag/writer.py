@@ -1,17 +1,14 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Write rosbag2 MCAP bags in the layout ``ros2 bag record -s mcap`` produces on Jazzy.
 
-A bag is a directory ``<path>/`` holding ``<name>_0.mcap`` (``_1``, ``_2``... when split)
-and a version-9 ``metadata.yaml``. The files are written by ``mcap``'s
-:class:`~mcap.writer.Writer`: profile ``ros2``, one ``ros2msg`` schema per type, one ``cdr``
-channel per topic with rosbag2's channel metadata (``offered_qos_profiles``,
-``topic_type_hash``), chunks compressed with zstd (default), lz4 or not at all, CRCs, a full
-summary, and a ``rosbag2`` metadata record like rosbag2's; messages are serialized by rosbags.
-rosbags' own rosbag2 writer cannot take this part: it neither splits by size nor writes lz4,
-chooses no chunk size and drops the index when closed on an error.
-
-Output is deterministic: the files depend only on what the caller writes (no wall clock),
-so sample bags can be regenerated and compared byte for byte.
+A bag is a directory ``<path>/`` holding ``<name>_0.mcap`` (``_1``, ``_2``... when split) and
+a version-9 ``metadata.yaml``. ``mcap``'s :class:`~mcap.writer.Writer` writes the files:
+profile ``ros2``, ``ros2msg`` schemas, ``cdr`` channels with rosbag2's channel metadata
+(``offered_qos_profiles``, ``topic_type_hash``), zstd, lz4 or no chunk compression, CRCs, a
+full summary and rosbag2's ``rosbag2`` metadata record; rosbags serializes the messages.
+rosbags' own rosbag2 writer cannot do this part: it neither splits by size nor writes lz4,
+has a fixed chunk size and leaves no index when closed on an error. The output depends only
+on what is written (no wall clock), so sample bags regenerate byte for byte.
 """
 
 from __future__ import annotations
@@ -37,12 +34,8 @@ from .metadata import DEFAULT_QOS, METADATA_FILE, NEWEST_VERSION, ROOT, dump_yam
 
 __all__ = ['DEFAULT_CHUNK_SIZE', 'BagWriter', 'to_message']
 
-#: Uncompressed chunk size [byte] at which a chunk is closed (libmcap's default, which
-#: ``ros2 bag record`` uses).
-DEFAULT_CHUNK_SIZE = 768 * 1024
-
-#: Smallest ``max_file_size`` accepted [byte] (rosbag2's minimum split size for MCAP).
-MIN_FILE_SIZE = 1024
+DEFAULT_CHUNK_SIZE = 768 * 1024  # [byte] libmcap's, which ``ros2 bag record`` uses
+MIN_FILE_SIZE = 1024  # smallest ``max_file_size`` [byte], rosbag2's for MCAP
 
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 None: CompressionType.NONE, 'none': CompressionType.NONE}
