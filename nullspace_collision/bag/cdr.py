@@ -36,15 +36,8 @@ from ..arrays import FloatArray, IntArray
 from ..exceptions import BagFormatError, DimensionMismatch, InvalidValue
 from .definitions import deserialize, jazzy_typestore
 
-__all__ = [
-    'JOINT_STATE',
-    'JointStateBlock',
-    'JointStateLayout',
-    'decode_joint_states',
-    'decode_scalars',
-    'encode_joint_states',
-    'joint_state_layout',
-]
+__all__ = ['JOINT_STATE', 'JointStateBlock', 'JointStateLayout', 'decode_joint_states',
+           'decode_scalars', 'encode_joint_states', 'joint_state_layout']
 
 #: The type the fast path reads and writes.
 JOINT_STATE = 'sensor_msgs/msg/JointState'

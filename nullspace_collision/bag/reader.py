@@ -12,7 +12,7 @@ the numpy fast paths of :mod:`.cdr` when the bag's definition is the standard on
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 import contextlib
 from dataclasses import dataclass
 import functools
@@ -28,6 +28,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 import zstandard
 
+from ..arrays import IntArray
 from ..exceptions import BagFormatError, InvalidValue
 from .arrays import (
     BASE_DTYPES,
@@ -107,7 +108,8 @@ class Bag:
             raise
 
     def _locate(self) -> list[Path]:
-        path = self.path = self.path.parent if self.path.name == METADATA_FILE else self.path
+        path = self.path = self.path.parent if self.path.name == METADATA_FILE and \
+            self.path.is_file() else self.path
         if not path.exists():
             raise BagFormatError(f'{path}: no such bag (neither a bag directory nor an .mcap '
                                  f'file exists there)')
@@ -151,14 +153,15 @@ class Bag:
     def _decompress(self, files: list[Path]) -> list[Path]:
         """Return the storage files of ``file`` compression mode, decompressed (zstd)."""
         tmp = Path(self._stack.enter_context(tempfile.TemporaryDirectory(prefix='bag-')))
-        for file in files:
+        out = [tmp / f.name.removesuffix('.zstd') for f in files]
+        for file, target in zip(files, out, strict=True):
             try:
-                with open(file, 'rb') as src, open(tmp / file.stem, 'wb') as dst:
+                with open(file, 'rb') as src, open(target, 'wb') as dst:
                     zstandard.ZstdDecompressor().copy_stream(src, dst)
             except (OSError, zstandard.ZstdError) as err:
                 msg = f'{file}: the zstd-compressed storage file does not decompress: {err}'
                 raise BagFormatError(msg) from err
-        return [tmp / f.stem for f in files]
+        return out
 
     def _index(self) -> None:
         """Give each channel its type store; list topics, skipped topics and times."""
@@ -310,18 +313,18 @@ class Bag:
 class _Topic(NamedTuple):
     """The messages of one topic as :meth:`Bag._collect` gathers them."""
 
-    times: Any
+    times: IntArray
     payloads: list[bytes]
     channels: list[_Channel]  # the channel of each message
     own: list[_Channel]  # the topic's channels
-    describe: Any  # message index -> where it is, for error messages
+    describe: Callable[[int], str]  # message index -> where it is, for error messages
 
     def standard(self, msgtype: str) -> bool:
         """Tell whether every channel's definition of ``msgtype`` is the Jazzy one."""
         return all(same_definition(c.store, jazzy_typestore(), msgtype) for c in self.own)
 
 
-def _decode(channel: _Channel, data: bytes, where: Any, key: int) -> Any:
+def _decode(channel: _Channel, data: bytes, where: Callable[[int], str], key: int) -> Any:
     try:
         return deserialize(channel.store, data, channel.msgtype)
     except BagFormatError as err:
