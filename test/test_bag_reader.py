@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from datetime import timedelta
+import io
 import logging
 from pathlib import Path
 import shutil
@@ -27,6 +28,7 @@ from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 import yaml
+import zstandard
 
 from nullspace_collision.bag import (
     BagWriter,
@@ -730,6 +732,39 @@ def test_corrupt_chunk_names_the_chunk_offset(tmp_path):
     data[200] ^= 0xFF
     mcap.write_bytes(bytes(data))
     with pytest.raises(BagFormatError, match=r'b_0\.mcap: at byte \d+, Chunk record'):
+        read_joint_states(path)
+
+
+def test_zstd_frame_claiming_terabytes_is_a_bag_format_error(tmp_path):
+    """A chunk whose zstd frame header claims 4 TiB is a BagFormatError naming the chunk."""
+    path = small_bag(tmp_path / 'b')
+    mcap = path / 'b_0.mcap'
+    with open(mcap, 'rb') as stream:
+        first = make_reader(stream).get_summary().chunk_indexes[0]
+    frame = io.BytesIO()
+    compressor = zstandard.ZstdCompressor().stream_writer(frame, size=2**42, closefd=False)
+    compressor.write(bytes(100))
+    compressor.flush(zstandard.FLUSH_BLOCK)
+    data = bytearray(mcap.read_bytes())
+    at = first.chunk_start_offset + 9 + 28 + 4 + len('zstd') + 8  # the compressed records
+    data[at:at + len(frame.getvalue())] = frame.getvalue()
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagFormatError, match=f'at byte {first.chunk_start_offset}, Chunk'):
+        read_joint_states(path)
+
+
+def test_joint_state_definition_without_a_field_is_a_bag_format_error(tmp_path):
+    """A bag whose own JointState definition lacks velocity raises BagFormatError naming it."""
+    path = tmp_path / 'odd.mcap'
+    text = 'std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] effort\n'
+    with open(path, 'wb') as stream:
+        writer = McapWriter(stream)
+        writer.start(profile='ros2', library='test')
+        channel = writer.register_channel(
+            '/joint_states', 'cdr', writer.register_schema(JS, 'ros2msg', text.encode()))
+        writer.add_message(channel, T0, cdr(js_message(T0, ['a'], [1.5], [], [2.0])), T0)
+        writer.finish()
+    with pytest.raises(BagFormatError, match=f"logged at {T0} ns.*no attribute 'velocity'"):
         read_joint_states(path)
 
 

@@ -35,6 +35,7 @@ BASE_DTYPES: Mapping[str, str] = MappingProxyType({
 })
 
 _TIMES = ('builtin_interfaces/msg/Time', 'builtin_interfaces/msg/Duration')
+_FIELDS = ('position', 'velocity', 'effort')
 
 #: Field read when none is given.
 DEFAULT_FIELDS: Mapping[str, str] = MappingProxyType({
@@ -100,18 +101,23 @@ class TopicArrays(NamedTuple):
         return cls(_readonly(times[order]), _readonly(np.asarray(values)[order]))
 
 
-def _stack(run: list[tuple[int, Any]], field: str, describe: Describe) -> FloatArray | None:
-    """Return ``field`` of messages with the same names as (k, n), NaN where empty."""
-    n = len(run[0][1].name)
-    values = [np.asarray(getattr(m, field), dtype=np.float64) for _, m in run]
-    if all(v.size == 0 for v in values):
+def _stack(rows: list[tuple[Any, ...]], column: int, n: int, describe: Describe,
+           ) -> FloatArray | None:
+    """Return one field of messages with ``n`` names as (k, n), NaN where empty (None: all)."""
+    values = []
+    for row in rows:
+        try:
+            values.append(np.asarray(row[column], dtype=np.float64).reshape(-1))
+        except (TypeError, ValueError) as err:
+            raise BagFormatError(f'{describe(row[0])}: {_FIELDS[column - 2]}: {err}') from err
+        if values[-1].size not in (0, n):
+            raise BagFormatError(f'{describe(row[0])}: {_FIELDS[column - 2]} has '
+                                 f'{values[-1].size} values for {n} joint names (expected 0 '
+                                 f'or {n})')
+    if not any(v.size for v in values):
         return None
-    out = np.full((len(run), n), np.nan)
+    out = np.full((len(rows), n), np.nan)
     for k, v in enumerate(values):
-        if v.size not in (0, n):
-            msg = (f'{describe(run[k][0])}: {field} has {v.size} values for {n} joint names '
-                   f'(expected 0 or {n})')
-            raise BagFormatError(msg)
         if v.size:
             out[k] = v
     return out
@@ -126,22 +132,23 @@ def generic_joint_states(
     Returns:
         Blocks of consecutive messages with equal names.
     """
-    runs: list[list[tuple[int, Any]]] = []
+    runs: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]] = []
     for i in indices:
         try:
-            message = deserialize(stores[i], payloads[i], JOINT_STATE)
-        except BagFormatError as err:
-            msg = f'{describe(i)}: {err}'
-            raise BagFormatError(msg) from err
-        if not runs or list(runs[-1][0][1].name) != list(message.name):
-            runs.append([])
-        runs[-1].append((i, message))
+            m = deserialize(stores[i], payloads[i], JOINT_STATE)
+            names = tuple(m.name)
+            row = (i, m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m.position,
+                   m.velocity, m.effort)
+        except (BagFormatError, AttributeError, TypeError) as err:  # the bag's own definition
+            raise BagFormatError(f'{describe(i)}: {err}') from err
+        if not runs or runs[-1][0] != names:
+            runs.append((names, []))
+        runs[-1][1].append(row)
     return [JointStateBlock(
-        np.array([i for i, _ in run], dtype=np.int64), tuple(run[0][1].name),
-        np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in run],
-                 dtype=np.int64),
-        *(_stack(run, f, describe) for f in ('position', 'velocity', 'effort')),
-    ) for run in runs]
+        np.array([r[0] for r in rows], dtype=np.int64), names,
+        np.array([r[1] for r in rows], dtype=np.int64),
+        *(_stack(rows, column, len(names), describe) for column in (2, 3, 4)),
+    ) for names, rows in runs]
 
 
 def assemble_joint_states(
@@ -159,8 +166,7 @@ def assemble_joint_states(
         tuple(dict.fromkeys(n for b in blocks for n in b.names))
     column = {n: k for k, n in enumerate(names)}
     stamp = np.zeros(times.size, dtype=np.int64)
-    fields = ('position', 'velocity', 'effort')
-    arrays = {f: np.full((times.size, len(names)), np.nan) for f in fields}
+    arrays = {f: np.full((times.size, len(names)), np.nan) for f in _FIELDS}
     present = np.zeros(len(names), dtype=bool)
     for block in blocks:
         src = np.array([k for k, n in enumerate(block.names) if n in column], dtype=np.int64)
@@ -179,7 +185,7 @@ def assemble_joint_states(
         raise BagFormatError(msg)
     order = np.argsort(times, kind='stable')
     return JointStateArrays(topic, names, _readonly(stamp[order]), _readonly(times[order]),
-                            *(_readonly(arrays[f][order]) for f in fields))
+                            *(_readonly(arrays[f][order]) for f in _FIELDS))
 
 
 def attr(obj: Any, path: str) -> Any:

@@ -38,8 +38,10 @@ __all__ = ['McapFile']
 
 _MAGIC = b'\x89MCAP0\r\n'
 _FOOTER = 9 + 20  # opcode and length, summary start, summary offset start, summary CRC
+#: What mcap and the decompressors raise on corrupt input (MemoryError: zstd allocating the
+#: content size a corrupt frame header claims).
 _ERRORS = (McapError, ValueError, KeyError, IndexError, struct.error, RuntimeError,
-           OverflowError, zstandard.ZstdError)  # what mcap and the decompressors raise
+           OverflowError, MemoryError, zstandard.ZstdError)
 _OPLEN = struct.Struct('<BQ')
 _MESSAGE = struct.Struct('<HIQQ')
 

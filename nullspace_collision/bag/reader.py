@@ -468,4 +468,11 @@ def read_topic_arrays(
                 return TopicArrays.sorted(got.times, values)
         decoded = [attr(_decode(got.channels[i], p, got.describe, i), path)
                    for i, p in enumerate(got.payloads)]
-        return TopicArrays.sorted(got.times, to_array(store, decoded, desc, path, got.describe))
+        try:
+            return TopicArrays.sorted(got.times, to_array(store, decoded, desc, path,
+                                                          got.describe))
+        except InvalidValue:
+            raise
+        except (AttributeError, TypeError, ValueError) as err:  # an odd definition in the bag
+            msg = f'{bag.path}: topic {topic}: {path} of the bag\'s {msgtype} ({err})'
+            raise BagFormatError(msg) from err
