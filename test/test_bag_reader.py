@@ -661,6 +661,20 @@ def test_topic_arrays_for_truth_and_detector_types(tmp_path):
     assert v.shape == (25, 3)
 
 
+def test_topic_arrays_flatten_any_message_of_numbers(tmp_path):
+    """A message field made of numbers (Pose) becomes its numbers in field order; a string no."""
+    entries = [('/pose', 'geometry_msgs/msg/PoseStamped', T0 + k,
+                {'header': {'stamp': {'sec': 0, 'nanosec': k}, 'frame_id': 'base'},
+                 'pose': {'position': {'x': k, 'y': 1.0, 'z': 2.0},
+                          'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.5, 'w': -k}}})
+               for k in range(3)]
+    path = write_mcap_ros2(tmp_path / 'p.mcap', entries)
+    _, v = read_topic_arrays(path, '/pose', field='pose')
+    np.testing.assert_array_equal(v, [[k, 1, 2, 0, 0, 0.5, -k] for k in range(3)])
+    with pytest.raises(InvalidValue, match='maps to an array'):
+        read_topic_arrays(path, '/pose', field='header')
+
+
 def test_topic_arrays_fast_path_equals_generic(tmp_path):
     """The scalar fast path returns the same arrays as rosbags decoding."""
     path = write_mcap_ros2(tmp_path / 't.mcap', truth_entries())
