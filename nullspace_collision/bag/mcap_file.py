@@ -9,10 +9,11 @@ does not check, is checked here.
 
 Measured to matter, hence hand-written: :func:`_split` slices the wanted channels' payloads
 out of a decompressed chunk with ``struct.unpack_from`` instead of ``breakup_chunk``, which
-builds a record object per message of every channel. The joint states of a one-hour 250 Hz
-bag of five topics (174 MB) come out in 3.7 s through it, 23 s through ``breakup_chunk``,
-35 s through ``SeekingReader.iter_messages`` and 7.8 s through rosbags' MCAP reader;
-``read_joint_states`` takes 6.7 s in all (2-core VM).
+builds a record object per message of every channel. The joint states of the one-hour 250 Hz
+bag of five topics that ``bench/throughput.py`` writes (174 MB) come out in 3.7 s through it,
+23 s through ``breakup_chunk``, 35 s through ``SeekingReader.iter_messages`` and 7.8 s
+through rosbags' MCAP reader (iterating that topic only; 2-core VM), while
+``read_joint_states`` takes 6.7 s in all.
 """
 
 from __future__ import annotations

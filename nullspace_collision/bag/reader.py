@@ -246,9 +246,10 @@ class Bag:
             wanted = set(self.topics) - set(self.skipped)
         else:
             wanted = {self._topic(n) for n in ([topics] if isinstance(topics, str) else topics)}
-            for name in sorted(wanted & set(self.skipped)):
-                raise BagFormatError(f'{self.path}: topic {name!r} cannot be decoded: '
-                                     f'{self.skipped[name]}')
+            bad = sorted(wanted & set(self.skipped))
+            if bad:
+                raise BagFormatError(f'{self.path}: topic {bad[0]!r} cannot be decoded: '
+                                     f'{self.skipped[bad[0]]}')
         if not self._mcaps and self.files:
             raise BagFormatError(f'{self.path}: the bag is closed')
         compressed = self.metadata is not None and self.metadata.compression_mode == 'message'
