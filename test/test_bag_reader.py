@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from datetime import timedelta
+import io
 import logging
 from pathlib import Path
 import shutil
@@ -27,6 +28,7 @@ from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 import yaml
+import zstandard
 
 from nullspace_collision.bag import (
     BagWriter,
@@ -540,6 +542,17 @@ def test_fast_path_equals_rosbags_on_any_joint_state(names, frame, fields, sec, 
             np.testing.assert_array_equal(got[1], want)
 
 
+def test_fields_longer_or_shorter_than_the_names_are_a_bag_format_error(tmp_path):
+    """A position with fewer values than names is a BagFormatError naming it, on both paths."""
+    message = js_message(T0, ['a', 'b', 'c'], [1.0, 2.0])
+    with BagWriter(tmp_path / 'b') as bag:
+        bag.add_topic('/joint_states', JS)
+        bag.write('/joint_states', T0, cdr(message))
+    for decoder in ('auto', 'generic'):
+        with pytest.raises(BagFormatError, match=f'logged at {T0} ns.*position has 2 values'):
+            read_joint_states(tmp_path / 'b', decoder=decoder)
+
+
 def test_fast_path_groups_layouts_and_big_endian_goes_generic(tmp_path):
     """Messages of several layouts and big-endian CDR decode the same on both paths."""
     entries, _ = shuffled_entries(30, seed=11)
@@ -648,6 +661,20 @@ def test_topic_arrays_for_truth_and_detector_types(tmp_path):
     assert v.shape == (25, 3)
 
 
+def test_topic_arrays_flatten_any_message_of_numbers(tmp_path):
+    """A message field made of numbers (Pose) becomes its numbers in field order; a string no."""
+    entries = [('/pose', 'geometry_msgs/msg/PoseStamped', T0 + k,
+                {'header': {'stamp': {'sec': 0, 'nanosec': k}, 'frame_id': 'base'},
+                 'pose': {'position': {'x': k, 'y': 1.0, 'z': 2.0},
+                          'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.5, 'w': -k}}})
+               for k in range(3)]
+    path = write_mcap_ros2(tmp_path / 'p.mcap', entries)
+    _, v = read_topic_arrays(path, '/pose', field='pose')
+    np.testing.assert_array_equal(v, [[k, 1, 2, 0, 0, 0.5, -k] for k in range(3)])
+    with pytest.raises(InvalidValue, match='maps to an array'):
+        read_topic_arrays(path, '/pose', field='header')
+
+
 def test_topic_arrays_fast_path_equals_generic(tmp_path):
     """The scalar fast path returns the same arrays as rosbags decoding."""
     path = write_mcap_ros2(tmp_path / 't.mcap', truth_entries())
@@ -719,6 +746,39 @@ def test_corrupt_chunk_names_the_chunk_offset(tmp_path):
     data[200] ^= 0xFF
     mcap.write_bytes(bytes(data))
     with pytest.raises(BagFormatError, match=r'b_0\.mcap: at byte \d+, Chunk record'):
+        read_joint_states(path)
+
+
+def test_zstd_frame_claiming_terabytes_is_a_bag_format_error(tmp_path):
+    """A chunk whose zstd frame header claims 4 TiB is a BagFormatError naming the chunk."""
+    path = small_bag(tmp_path / 'b')
+    mcap = path / 'b_0.mcap'
+    with open(mcap, 'rb') as stream:
+        first = make_reader(stream).get_summary().chunk_indexes[0]
+    frame = io.BytesIO()
+    compressor = zstandard.ZstdCompressor().stream_writer(frame, size=2**42, closefd=False)
+    compressor.write(bytes(100))
+    compressor.flush(zstandard.FLUSH_BLOCK)
+    data = bytearray(mcap.read_bytes())
+    at = first.chunk_start_offset + 9 + 28 + 4 + len('zstd') + 8  # the compressed records
+    data[at:at + len(frame.getvalue())] = frame.getvalue()
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagFormatError, match=f'at byte {first.chunk_start_offset}, Chunk'):
+        read_joint_states(path)
+
+
+def test_joint_state_definition_without_a_field_is_a_bag_format_error(tmp_path):
+    """A bag whose own JointState definition lacks velocity raises BagFormatError naming it."""
+    path = tmp_path / 'odd.mcap'
+    text = 'std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] effort\n'
+    with open(path, 'wb') as stream:
+        writer = McapWriter(stream)
+        writer.start(profile='ros2', library='test')
+        channel = writer.register_channel(
+            '/joint_states', 'cdr', writer.register_schema(JS, 'ros2msg', text.encode()))
+        writer.add_message(channel, T0, cdr(js_message(T0, ['a'], [1.5], [], [2.0])), T0)
+        writer.finish()
+    with pytest.raises(BagFormatError, match=f"logged at {T0} ns.*no attribute 'velocity'"):
         read_joint_states(path)
 
 
