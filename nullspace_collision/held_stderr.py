@@ -6,9 +6,15 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+import threading
 from typing import Any
 
 __all__ = ['HeldStderr']
+
+#: File descriptor 2 belongs to the process: one thread holds it at a time (a thread that
+#: restored it while another held it would leave it on the other's file; bags analysed in
+#: the threads of a Dask worker each build a model).
+_LOCK = threading.RLock()
 
 
 class HeldStderr:
@@ -23,19 +29,27 @@ class HeldStderr:
     """
 
     def __enter__(self) -> HeldStderr:
-        sys.stderr.flush()
-        self._saved = os.dup(2)
-        self._file = tempfile.TemporaryFile()
-        os.dup2(self._file.fileno(), 2)
+        _LOCK.acquire()
+        try:
+            sys.stderr.flush()
+            self._saved = os.dup(2)
+            self._file = tempfile.TemporaryFile()
+            os.dup2(self._file.fileno(), 2)
+        except BaseException:
+            _LOCK.release()
+            raise
         self.text = ''
         return self
 
     def __exit__(self, kind: Any, error: Any, trace: Any) -> None:
-        sys.stderr.flush()
-        os.dup2(self._saved, 2)
-        os.close(self._saved)
-        self._file.seek(0)
-        self.text = self._file.read().decode('utf-8', errors='replace')
-        self._file.close()
+        try:
+            sys.stderr.flush()
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+            self._file.seek(0)
+            self.text = self._file.read().decode('utf-8', errors='replace')
+            self._file.close()
+        finally:
+            _LOCK.release()
         if kind is None:
             sys.stderr.write(self.text)
