@@ -32,8 +32,9 @@ from .core.detector import PAPER_SAFETY_FACTOR, DetectionPipeline
 from .core.runs import true_runs
 from .exceptions import InvalidValue
 
-__all__ = ['CHI2_LEVEL', 'Calibration', 'calibration_from_norms', 'chi2_threshold',
-           'guarded_statistic', 'noise_covariance', 'settled']
+__all__ = ['CHI2_LEVEL', 'Calibration', 'calibration_from_norms', 'check_rule',
+           'chi2_threshold', 'covariance_from_moment', 'guarded_statistic', 'noise_covariance',
+           'settled']
 
 
 #: Default per-sample false-alarm probability of the chi-square rule [-].
@@ -92,15 +93,25 @@ class Calibration:
 
     def threshold(self, rule: str) -> float:
         """Return the threshold of ``rule`` (``'paper'``, ``'quantile'`` or ``'chi2'``)."""
+        check_rule(rule, whitened=self.chi2_threshold is not None)
         if rule == 'paper':
             return self.paper_threshold
         if rule == 'quantile':
             return self.quantile_threshold
-        if rule == 'chi2' and self.chi2_threshold is not None:
-            return self.chi2_threshold
-        if rule == 'chi2':
-            raise InvalidValue('rule', "'chi2'", "'paper' or 'quantile' (chi2 needs the "
-                               "whitened statistic: --statistic whitened)")
+        assert self.chi2_threshold is not None
+        return self.chi2_threshold
+
+
+def check_rule(rule: str, *, whitened: bool) -> None:
+    """Check that ``rule`` is a threshold rule, and that ``'chi2'`` has its statistic.
+
+    Raises:
+        InvalidValue: an unknown rule, or ``'chi2'`` on the norm statistic.
+    """
+    if rule == 'chi2' and not whitened:
+        raise InvalidValue('rule', "'chi2'", "'paper' or 'quantile' (chi2 needs the "
+                           "whitened statistic: --statistic whitened)")
+    if rule not in ('paper', 'quantile', 'chi2'):
         raise InvalidValue('rule', repr(rule), "'paper', 'quantile' or 'chi2'")
 
 
@@ -168,7 +179,30 @@ def noise_covariance(tau_ext: Any) -> FloatArray:
                            f'more than {tau.shape[-1]} to estimate a covariance')
     if not np.all(np.isfinite(tau)):
         raise InvalidValue('tau_ext', 'non-finite values', 'finite torques')
-    sigma = tau.T @ tau / tau.shape[0]
+    return covariance_from_moment(tau.T @ tau, tau.shape[0])
+
+
+def covariance_from_moment(moment: Any, count: int) -> FloatArray:
+    r"""Return :func:`noise_covariance` from :math:`\sum \tau_{ext} \tau_{ext}^T` and its count.
+
+    The sums of several recordings add up to the sum of their concatenation, so the covariance
+    of many bags is this function of the sum of their sums: equal to :func:`noise_covariance` of
+    the concatenated samples but for the order of the additions (a relative 1e-15 or so).
+
+    Args:
+        moment: the sum of the outer products over the samples [N²·m²], (n, n).
+        count: the number of samples, more than n.
+
+    Raises:
+        InvalidValue: too few samples, non-finite sums, or a singular result.
+    """
+    total = np.asarray(moment, dtype=float)
+    if count <= total.shape[-1]:
+        raise InvalidValue('bag', f'{count} collision-free samples',
+                           f'more than {total.shape[-1]} to estimate a covariance')
+    if not np.all(np.isfinite(total)):
+        raise InvalidValue('tau_ext', 'non-finite values', 'finite torques')
+    sigma = total / count
     if np.linalg.eigvalsh(sigma)[0] <= 1e-12 * max(float(np.trace(sigma)), 1e-300):
         raise InvalidValue('noise_covariance', 'a singular estimate',
                            'a recording in which every joint carries some torque error')
