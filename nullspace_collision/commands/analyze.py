@@ -35,98 +35,45 @@ A progress line goes to stderr when it is a terminal, or with ``--progress``.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 from pathlib import Path
 import sys
-import time
 from typing import Any, TextIO
 
 import numpy as np
 
 from .. import report
-from ..analysis import Analysis, Recording, analyze, read_recording, run_engine
-from ..config import (
-    build_model,
-    build_pipeline,
-)
+from ..analysis import Analysis, Recording
+from ..bag_analysis import analysis_row, analyze_bag
+from ..config import build_pipeline
 from ..core.detector import PAPER_SAFETY_FACTOR, BatchResult
 from ..core.runs import true_runs
 from ..detector_setup import DetectorSetup, detector_setup
-from .options import add_dynamics_options, dynamics_options
+from ..fleet import check_jobs, expand_bags, map_bags, names_one_bag
+from ..fleet_table import ANALYZE_COLUMNS, format_table, plot_fleet, table_rows, write_table
+from ..progress import Progress
+from .options import add_dynamics_options, add_fleet_options, dynamics_options
 
 __all__ = [
     'analyze_bag',
     'command',
+    'format_many',
     'format_summary',
     'plot_analysis',
     'register',
     'run',
+    'run_many',
     'summarize',
+    'summarize_many',
 ]
 
 #: Plots draw at most this many points per line (a max envelope keeps every peak).
 PLOT_POINTS = 20_000
 
 
-# -- progress ----------------------------------------------------------------------------------
-class _Progress:
-    """One self-updating line on stderr (only when enabled)."""
-
-    def __init__(self, enabled: bool, stream: TextIO | None = None) -> None:
-        self.enabled = enabled
-        self.stream = sys.stderr if stream is None else stream
-        self._start = time.monotonic()
-        self._open = False
-
-    def _write(self, text: str) -> None:
-        if self.enabled:
-            self.stream.write(f'\r\x1b[2K{text}')
-            self.stream.flush()
-            self._open = True
-
-    def topic(self, name: str, count: int) -> None:
-        self._write(f'reading {name} ({count} messages) ... '
-                    f'{time.monotonic() - self._start:.1f} s')
-
-    def samples(self, done: int, total: int) -> None:
-        width = 30
-        filled = int(width * done / max(total, 1))
-        self._write(f'processing [{"#" * filled}{"." * (width - filled)}] '
-                    f'{100 * done / max(total, 1):3.0f}% ({done}/{total} samples) '
-                    f'{time.monotonic() - self._start:.1f} s')
-
-    def close(self) -> None:
-        if self.enabled and self._open:
-            self.stream.write('\r\x1b[2K')
-            self.stream.flush()
-        self._open = False
-
-
 # -- the analysis ------------------------------------------------------------------------------
-def analyze_bag(bag: str | Path, setup: DetectorSetup, *, topic: str | None = None,
-                progress: bool = False) -> tuple[Recording, BatchResult, Analysis]:
-    """Read ``bag``, run the batch engine with ``setup`` and return what it found.
-
-    Raises:
-        BagFormatError: the bag cannot be read or has no usable joint states.
-        ConfigError: the configuration does not fit the bag's joints.
-    """
-    bar = _Progress(progress)
-    try:
-        cfg = setup.config
-        model = build_model(cfg)
-        recording = read_recording(bag, model, cfg.joint_names, topic=topic,
-                                   on_topic=bar.topic)
-        pipeline = build_pipeline(cfg, model)
-        result = run_engine(pipeline, recording, on_progress=bar.samples)
-    finally:
-        bar.close()
-    found = analyze(recording, result, debounce_samples=cfg.debounce_samples,
-                    factor=PAPER_SAFETY_FACTOR, threshold=cfg.threshold)
-    return recording, result, found
-
-
 def summarize(bag: str | Path, recording: Recording, found: Analysis,
               setup: DetectorSetup) -> dict[str, Any]:
     """Return the analysis as plain JSON-ready values (what ``--json`` prints).
@@ -291,23 +238,134 @@ def run(bag: str, *, config: str | None = None, params: str | None = None,
     return 0
 
 
+# -- over many bags ----------------------------------------------------------------------------
+def summarize_many(rows: list[dict[str, Any]], setup: DetectorSetup) -> dict[str, Any]:
+    """Return what the bags' rows add up to, and the paper's rule over all of them.
+
+    The rule's maximum over every bag's collision-free samples is the largest of the bags'
+    ``free_max``: the threshold of calibrating on all of them together.
+    """
+    good = [r for r in rows if r['error'] is None]
+    judged = [r for r in good if r['collisions'] is not None]
+    with_free = [r for r in good if r['free_max'] is not None]
+    top = max(with_free, key=lambda r: r['free_max'], default=None)
+
+    def total(key: str, among: list[dict[str, Any]]) -> int | None:
+        return sum(r[key] for r in among) if among else None
+
+    return {
+        'detector': {'source': setup.source, 'threshold': setup.config.threshold,
+                     'threshold_from': setup.threshold_note},
+        'bags': len(rows), 'failed': [r['bag'] for r in rows if r['error'] is not None],
+        'samples': total('samples', good), 'duration_s': sum(r['duration_s'] for r in good),
+        'events': total('events', good), 'bags_with_ground_truth': len(judged),
+        **{key: total(key, judged) for key in ('collisions', 'missed', 'false_alarms')},
+        'suggested_threshold': None if top is None else {
+            'rule': f'{PAPER_SAFETY_FACTOR:g} x max over the collision-free samples of all bags',
+            'threshold': PAPER_SAFETY_FACTOR * top['free_max'], 'free_max': top['free_max'],
+            'bag': top['bag']},
+    }
+
+
+def format_many(rows: list[dict[str, Any]], summary: dict[str, Any]) -> str:
+    """Return the text report over many bags: the table, the totals, the rule over all."""
+    det, sug, failed = summary['detector'], summary['suggested_threshold'], summary['failed']
+    lines = [f"analyze {summary['bags']} bags: threshold {det['threshold']:.3f} N·m "
+             f"({det['threshold_from']}); detector from {det['source']}",
+             *format_table(rows, ANALYZE_COLUMNS),
+             f"all bags    {summary['samples'] or 0} samples over {summary['duration_s']:.1f} s; "
+             f"{summary['events'] or 0} events"]
+    if summary['bags_with_ground_truth']:
+        lines[-1] += (f"; {summary['collisions']} collisions, {summary['missed']} missed, "
+                      f"{summary['false_alarms']} false alarms (the "
+                      f"{summary['bags_with_ground_truth']} bags with ground truth)")
+    if sug is not None:
+        lines.append(f"suggested   threshold {sug['threshold']:.3f} N·m = "
+                     f"{PAPER_SAFETY_FACTOR:g} x max {sug['free_max']:.3f} N·m ({sug['bag']}) "
+                     f"over the collision-free samples of all bags")
+    if failed:
+        lines.append(f"failed      {len(failed)} of {summary['bags']} bags (see their rows)")
+    lines += [f'{key:11s} {summary[key]}' for key in ('table', 'plot') if key in summary]
+    return '\n'.join(lines)
+
+
+def run_many(bags: list[str], *, config: str | None = None, params: str | None = None,
+             threshold: float | None = None, topic: str | None = None,
+             plot: str | None = None, table: str | None = None, as_json: bool = False,
+             progress: bool | None = None, jobs: int | None = None,
+             scheduler: str | None = None, out: TextIO | None = None,
+             dynamics: dict[str, Any] | None = None) -> int:
+    """Analyse each of ``bags`` on its own, print the table; return 1 if any failed, else 0.
+
+    Args:
+        bags: the bags.
+        config: a detector parameters file (as :func:`run`; the same for every bag).
+        params: identified parameters whose compensation to use.
+        threshold: the threshold [N·m] (default: the file's, else calibrated).
+        topic: the JointState topic.
+        plot: a PNG of each bag's collision-free maximum over its start time, or None.
+        table: a ``.csv`` or ``.json`` file to write the table to, or None.
+        as_json: print JSON (``rows`` and the totals) instead of text.
+        progress: show progress on stderr; None: when stderr is a terminal.
+        jobs: worker processes (None: every CPU; 1: in this process).
+        scheduler: a Dask scheduler's address to run the bags on instead.
+        out: the stream to print to (default stdout).
+        dynamics: ``dynamics`` and ``observer_gain`` to use instead of the file's.
+
+    Raises:
+        ConfigError, InvalidValue: a configuration, ``jobs`` or scheduler that does not work.
+    """
+    stream = sys.stdout if out is None else out
+    show = sys.stderr.isatty() if progress is None else progress
+    check_jobs(jobs)
+    setup = detector_setup(config, identified=params, threshold=threshold, changes=dynamics)
+    build_pipeline(setup.config)  # a configuration that cannot work fails once, here
+    task = functools.partial(analysis_row, setup=setup, topic=topic)
+    outcomes = map_bags(task, bags, jobs=jobs, scheduler=scheduler, progress=Progress(show),
+                        samples=lambda row: int(row['samples']))
+    rows = table_rows(outcomes, ANALYZE_COLUMNS)
+    summary = summarize_many(rows, setup)
+    if table is not None:
+        summary['table'] = str(write_table(rows, ANALYZE_COLUMNS, table))
+    if plot is not None:
+        lines = {'detector threshold': setup.config.threshold}
+        if summary['suggested_threshold'] is not None:
+            lines['1.2 x max over all bags'] = summary['suggested_threshold']['threshold']
+        summary['plot'] = str(plot_fleet(rows, plot, lines, title=(
+            f'analyze {len(rows)} bags: collision-free max of the statistic per bag')))
+    if as_json:
+        stream.write(json.dumps({'rows': rows, **summary}, indent=2, ensure_ascii=False) + '\n')
+    else:
+        stream.write(format_many(rows, summary) + '\n')
+    return 1 if summary['failed'] else 0
+
+
 def command(args: argparse.Namespace) -> int:
-    """Run ``analyze`` from parsed arguments."""
-    return run(args.bag, config=args.config, params=args.params, threshold=args.threshold,
-               topic=args.topic, plot=args.plot, as_json=bool(args.json),
-               progress=True if args.progress else None, dynamics=dynamics_options(args))
+    """Run ``analyze`` from parsed arguments (one bag as :func:`run`, several :func:`run_many`)."""
+    bags = expand_bags(args.bags)
+    common = {'config': args.config, 'params': args.params, 'threshold': args.threshold,
+              'topic': args.topic, 'plot': args.plot, 'as_json': bool(args.json),
+              'progress': True if args.progress else None, 'dynamics': dynamics_options(args)}
+    if names_one_bag(args.bags, bags) and args.table is None and args.scheduler is None:
+        check_jobs(args.jobs)
+        return run(bags[0], **common)
+    return run_many(bags, table=args.table, jobs=args.jobs, scheduler=args.scheduler, **common)
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``analyze`` parser to the CLI's sub-parsers."""
     parser = subparsers.add_parser(
-        'analyze', help='run the detector over a bag: events, delays, false alarms, plot',
+        'analyze', help='run the detector over bags: events, delays, false alarms, plot',
         description=(
             'Runs the detector pipeline (the batch engine, the same numbers as the live '
             'node) over a rosbag2 recording and reports the detection events and, with the '
             "mock's ground truth in the bag, each collision's detection delay, the missed "
-            'collisions and the false alarms, and the threshold the paper\'s rule suggests.'))
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 bag (directory or .mcap)')
+            'collisions and the false alarms, and the threshold the paper\'s rule suggests. '
+            'Over several bags (paths, directories of bags, globs), each bag is analysed on '
+            'its own and the result is one table, a row per bag; the exit code is 1 when a '
+            'bag failed (its row says why).'))
+    parser.add_argument('bags', metavar='BAG', nargs='+',
+                        help='rosbag2 bag (directory or .mcap), a directory of bags, or a glob')
     parser.add_argument('--params', metavar='FILE',
                         help='identified parameters (from identify): use their compensation')
     parser.add_argument('--config', metavar='DETECTOR_YAML',
@@ -320,8 +378,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument('--topic', metavar='T', help='JointState topic (default: the only '
                                                      'one, or the xArm\'s joint_states)')
     parser.add_argument('--plot', metavar='OUT.png',
-                        help='draw ||tau_n|| (paper Fig. 7) and |tau_ext| (Fig. 8) to a PNG')
+                        help='draw ||tau_n|| (paper Fig. 7) and |tau_ext| (Fig. 8) to a PNG; '
+                             'over several bags, each bag\'s collision-free max over its start '
+                             'time with the thresholds')
     add_dynamics_options(parser)
+    add_fleet_options(parser)
     parser.add_argument('--json', action='store_true', help='print the summary as JSON')
     parser.add_argument('--progress', action='store_true',
                         help='show progress on stderr even when it is not a terminal')

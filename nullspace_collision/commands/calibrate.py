@@ -48,155 +48,32 @@ import re
 import sys
 from typing import Any, TextIO
 
-import numpy as np
-from numpy.typing import NDArray
-
-from ..arrays import FloatArray
-from ..calibration import (
-    CHI2_LEVEL,
-    Calibration,
-    calibration_from_norms,
-    guarded_statistic,
-    noise_covariance,
-    settled,
-)
+from ..bag_calibration import calibrate, calibrate_many
+from ..calibration import CHI2_LEVEL, Calibration
 from ..compensation_file import identified_overrides
-from ..config import DetectorConfig, build_model, build_pipeline, load_detector_config
-from ..core.compensation import VelocityEstimator
+from ..config import DetectorConfig, load_detector_config
 from ..core.detector import PAPER_SAFETY_FACTOR
-from ..core.model import RobotModel
-from ..exceptions import BagFormatError, ConfigError, InvalidValue
-from .options import add_dynamics_options, dynamics_options
+from ..exceptions import ConfigError, InvalidValue
+from ..fleet import Outcome, check_jobs, expand_bags, names_one_bag
+from ..fleet_table import CALIBRATE_COLUMNS, format_table, plot_fleet, table_rows, write_table
+from ..progress import Progress
+from .options import add_dynamics_options, add_fleet_options, dynamics_options
 
 __all__ = [
     'calibrate',
     'command',
     'format_calibration',
     'register',
+    'run',
+    'run_many',
     'write_parameters',
     'write_threshold',
 ]
 
 
-#: Time constant of the causal velocity filter used when a bag has no velocities [s].
-VELOCITY_TIME_CONSTANT = 0.01
-
-
-def _ground_truth_collision(bag: Path, stamps: NDArray[np.int64],
-                            log_times: NDArray[np.int64]) -> NDArray[np.bool_] | None:
-    """Return, per joint state, whether the bag's ground truth says a collision acts."""
-    from ..bag.reader import open_bag, read_topic_arrays
-
-    with open_bag(bag) as handle:
-        topics = [name for name, info in handle.topics.items()
-                  if name.endswith('ground_truth/collision')
-                  and info.msgtype == 'std_msgs/msg/Bool']
-        if len(topics) != 1:
-            return None
-        truth = read_topic_arrays(handle, topics[0])
-    if truth.log_time_ns.size == 0:
-        return None
-    index = np.searchsorted(truth.log_time_ns, log_times, side='right') - 1
-    values = np.asarray(truth.values, dtype=bool)
-    return np.where(index >= 0, values[np.clip(index, 0, None)], False)
-
-
-def _config(params: str | None, config: str | None, write: str | None) -> DetectorConfig:
-    source = config or (write if write is not None and Path(write).is_file() else None)
-    if source is not None:
-        cfg = load_detector_config(source)
-    else:
-        from ..config import package_root
-
-        shipped = package_root() / 'config' / 'xarm6_detector.yaml'
-        cfg = load_detector_config(shipped) if shipped.is_file() else DetectorConfig.default()
-    if params is not None:
-        cfg = cfg.with_changes(identified_overrides(params))
-    return cfg
-
-
-def _whitened(cfg: DetectorConfig, model: RobotModel, tau_ext: FloatArray) -> DetectorConfig:
-    """Return ``cfg`` switched to the whitened statistic with the covariance of ``tau_ext``."""
-    order = model.joint_index(cfg.joint_names)
-    sigma = noise_covariance(tau_ext)[np.ix_(order, order)]  # joint_names order
-    return cfg.with_changes({'statistic': 'whitened', 'projection': 'orthogonal',
-                             'noise_covariance': sigma.ravel().tolist()})
-
-
-def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999,
-              params: str | None = None, config: str | None = None, topic: str | None = None,
-              use_ground_truth: bool = True, statistic: str | None = None,
-              chi2_level: float = CHI2_LEVEL,
-              dynamics: dict[str, Any] | None = None) -> tuple[Calibration, DetectorConfig]:
-    """Compute the threshold rules over a collision-free bag.
-
-    Args:
-        bag: the recording (rosbag2 MCAP).
-        factor: safety factor.
-        quantile: quantile level of the quantile rule.
-        params: identified-parameters file (switches to identified compensation).
-        config: detector parameters file (default: the shipped config/xarm6_detector.yaml,
-            else the defaults).
-        topic: the JointState topic.
-        use_ground_truth: leave out samples that the bag's ``.../ground_truth/collision``
-            topic marks as collisions (recordings of the mock).
-        statistic: ``'whitened'`` estimates the noise covariance on the bag and calibrates
-            the whitened statistic (adds the chi-square rule); ``'norm'`` the norm; None the
-            configuration's own.
-        chi2_level: the chi-square rule's per-sample false-alarm probability.
-        dynamics: ``dynamics`` and ``observer_gain`` to use instead of the configuration's.
-
-    Returns:
-        The calibration and the detector configuration used (with the estimated covariance
-        for ``'whitened'``).
-    """
-    from ..bag.reader import read_joint_states
-
-    cfg = _config(params, config, None)
-    if dynamics:
-        cfg = cfg.with_changes(dynamics)
-    if statistic == 'norm' and cfg.statistic != 'norm':
-        cfg = cfg.with_changes({'statistic': 'norm', 'noise_covariance': []})
-    model: RobotModel = build_model(cfg)
-    pipeline = build_pipeline(cfg, model)
-    arrays = read_joint_states(bag, topic, cfg.joint_names)
-    order = model.joint_index(cfg.joint_names)
-    q = np.empty((len(arrays), model.n))
-    dq = np.empty_like(q)
-    effort = np.empty_like(q)
-    q[:, order], dq[:, order], effort[:, order] = (arrays.position, arrays.velocity,
-                                                   arrays.effort)
-    if len(arrays) < 2:
-        raise BagFormatError(f'{bag}: {len(arrays)} joint states, expected a recording')
-    for label, values in (('position', q), ('effort', effort)):
-        if not np.all(np.isfinite(values)):
-            raise BagFormatError(f'{bag}: some joint states lack {label} values for an arm '
-                                 f'joint')
-    if not np.all(np.isfinite(dq)):
-        dq = VelocityEstimator(model.n, VELOCITY_TIME_CONSTANT).filter(arrays.stamp_ns, q)
-    keep = np.ones(len(arrays), dtype=bool)
-    if use_ground_truth:
-        truth = _ground_truth_collision(Path(bag), arrays.stamp_ns, arrays.log_time_ns)
-        if truth is not None:
-            keep = settled(pipeline, truth, arrays.stamp_ns)
-    values, gain, tau_ext = (a[keep] for a in guarded_statistic(pipeline, q, dq, effort,
-                                                                arrays.stamp_ns))
-    if statistic == 'whitened':
-        cfg = _whitened(cfg, model, tau_ext)
-        pipeline = build_pipeline(cfg, model)
-        values, gain, _ = (a[keep] for a in guarded_statistic(pipeline, q, dq, effort,
-                                                              arrays.stamp_ns))
-    dof = model.n - pipeline.projector.task_rank if cfg.statistic == 'whitened' else None
-    t = (arrays.stamp_ns[keep] - arrays.stamp_ns[0]) * 1e-9
-    result = calibration_from_norms(t, values, factor=factor, quantile=quantile, gain=gain,
-                                    excluded=int(np.count_nonzero(~keep)), dof=dof,
-                                    chi2_level=chi2_level)
-    return result, cfg
-
-
 def format_calibration(cal: Calibration, cfg: DetectorConfig, bag: str, rule: str,
-                       debounce: int) -> str:
-    """Return the human-readable comparison of both rules."""
+                       debounce: int, where: str | None = None) -> str:
+    """Return the human-readable comparison of both rules (``where``: of the max, if not t)."""
     gravity: str = cfg.gravity_compensation
     if gravity == 'identified':
         gravity += f' ({Path(cfg.gravity_parameters).name})'
@@ -211,7 +88,8 @@ def format_calibration(cal: Calibration, cfg: DetectorConfig, bag: str, rule: st
         f'{list(cfg.task_directions) or "full task space"} ({cfg.task_frame} frame)',
         f'  {name} (over the conditioning guard): mean {cal.mean_norm:.3f}{unit}, '
         f'{cal.quantile * 100:g}th percentile {cal.quantile_norm:.3f}{unit}, max '
-        f'{cal.max_norm:.3f}{unit} at t = {cal.max_time:.2f} s; largest projector gain '
+        f'{cal.max_norm:.3f}{unit} {where or f"at t = {cal.max_time:.2f} s"}; largest '
+        f'projector gain '
         f'{cal.max_gain:.2f}',
         f'  paper rule     {cal.factor:g} x max          = {cal.paper_threshold:.3f}{unit} '
         f'({cal.above_paper} samples above on this bag)',
@@ -339,32 +217,55 @@ def write_threshold(path: str | Path, value: float) -> float:
     return number
 
 
+def _write(write: str, chosen: float, cfg: DetectorConfig, *, params: str | None,
+           statistic: str | None, dynamics: dict[str, Any] | None) -> tuple[float, dict[str, Any]]:
+    """Write ``chosen`` (rounded up) and what it holds with into ``write``; return both."""
+    written = _rounded_up(chosen)
+    values: dict[str, Any] = {'threshold': written}
+    also: dict[str, Any] = {}
+    if params is not None:
+        # The threshold only holds with the compensation it was calibrated with.
+        also = identified_overrides(params, relative_to=Path(write).resolve().parent)
+    also.update(dynamics or {})  # ... with the dynamics it was calibrated with
+    if statistic is not None:  # ... and with the statistic and covariance it was for
+        also.update({'statistic': cfg.statistic, 'projection': cfg.projection})
+        if cfg.noise_covariance:  # (ROS parameter files cannot hold an empty list)
+            also['noise_covariance'] = list(cfg.noise_covariance)
+    values.update(also)
+    write_parameters(write, values)
+    return written, also
+
+
+def _wrote(written: float, also: dict[str, Any], cfg: DetectorConfig, write: str) -> str:
+    """Return the line that says what was written where."""
+    extra = ''.join(f', {k} {v}' for k, v in also.items() if k != 'noise_covariance')
+    if also.get('noise_covariance'):
+        extra += ', noise_covariance (the estimate above)'
+    unit = '' if cfg.statistic == 'whitened' else ' N·m'
+    return f'wrote threshold {written:g}{unit}{extra} to {write}\n'
+
+
+def _source(config: str | None, write: str | None) -> str | None:
+    """Return the parameters file to start from: ``--config``, else an existing ``--write``."""
+    return config or (write if write is not None and Path(write).is_file() else None)
+
+
 def run(*, bag: str, factor: float, quantile: float, params: str | None, config: str | None,
         write: str | None, rule: str, topic: str | None, use_ground_truth: bool,
         as_json: bool, out: TextIO | None = None, statistic: str | None = None,
         chi2_level: float = CHI2_LEVEL, dynamics: dict[str, Any] | None = None) -> int:
     """Calibrate, print the rules and write the chosen one on request; return 0."""
     stream = sys.stdout if out is None else out
-    cfg_source = config or (write if write is not None and Path(write).is_file() else None)
     cal, cfg = calibrate(bag, factor=factor, quantile=quantile, params=params,
-                         config=cfg_source, topic=topic, use_ground_truth=use_ground_truth,
-                         statistic=statistic, chi2_level=chi2_level, dynamics=dynamics)
+                         config=_source(config, write), topic=topic,
+                         use_ground_truth=use_ground_truth, statistic=statistic,
+                         chi2_level=chi2_level, dynamics=dynamics)
     chosen = cal.threshold(rule)
     written = None
     also: dict[str, Any] = {}
     if write is not None:
-        written = _rounded_up(chosen)
-        values: dict[str, Any] = {'threshold': written}
-        if params is not None:
-            # The threshold only holds with the compensation it was calibrated with.
-            also = identified_overrides(params, relative_to=Path(write).resolve().parent)
-        also.update(dynamics or {})  # ... with the dynamics it was calibrated with
-        if statistic is not None:  # ... and with the statistic and covariance it was for
-            also.update({'statistic': cfg.statistic, 'projection': cfg.projection})
-            if cfg.noise_covariance:  # (ROS parameter files cannot hold an empty list)
-                also['noise_covariance'] = list(cfg.noise_covariance)
-        values.update(also)
-        write_parameters(write, values)
+        written, also = _write(write, chosen, cfg, params=params, statistic=statistic,
+                               dynamics=dynamics)
     if as_json:
         data: dict[str, Any] = {k: getattr(cal, k) for k in cal.__dataclass_fields__}
         data.update({'bag': Path(bag).name, 'rule': rule, 'threshold': chosen,
@@ -373,35 +274,111 @@ def run(*, bag: str, factor: float, quantile: float, params: str | None, config:
     else:
         stream.write(format_calibration(cal, cfg, bag, rule, cfg.debounce_samples) + '\n')
         if written is not None:
-            extra = ''.join(f', {k} {v}' for k, v in also.items() if k != 'noise_covariance')
-            if also.get('noise_covariance'):
-                extra += ', noise_covariance (the estimate above)'
-            unit = '' if cfg.statistic == 'whitened' else ' N·m'
-            stream.write(f'wrote threshold {written:g}{unit}{extra} to {write}\n')
+            stream.write(_wrote(written, also, cfg, write or ''))
     return 0
 
 
+def _where(outcomes: list[Outcome]) -> str:
+    """Return where the largest collision-free value of the bags is (bag and time in it)."""
+    parts = [o for o in outcomes if o.ok]
+    top = max(parts, key=lambda o: o.value.calibration.max_norm)
+    return f'in {top.bag} at t = {top.value.calibration.max_time:.2f} s'
+
+
+def run_many(bags: list[str], *, factor: float, quantile: float, params: str | None,
+             config: str | None, write: str | None, rule: str, topic: str | None,
+             use_ground_truth: bool, as_json: bool, out: TextIO | None = None,
+             statistic: str | None = None, chi2_level: float = CHI2_LEVEL,
+             dynamics: dict[str, Any] | None = None, jobs: int | None = None,
+             scheduler: str | None = None, table: str | None = None, plot: str | None = None,
+             progress: bool | None = None) -> int:
+    """Calibrate over all ``bags`` together, print the table and the rules; write on request.
+
+    The arguments are those of :func:`run`, and ``jobs``, ``scheduler``, ``table``, ``plot``
+    and ``progress`` as ``analyze`` takes them. Nothing is written when a bag failed.
+
+    Returns:
+        1 if a bag failed, else 0.
+    """
+    stream = sys.stdout if out is None else out
+    check_jobs(jobs)
+    show = sys.stderr.isatty() if progress is None else progress
+    outcomes, cal, cfg = calibrate_many(
+        bags, factor=factor, quantile=quantile, params=params, config=_source(config, write),
+        topic=topic, use_ground_truth=use_ground_truth, statistic=statistic,
+        chi2_level=chi2_level, dynamics=dynamics, rule=rule, jobs=jobs, scheduler=scheduler,
+        progress=Progress(show))
+    rows = table_rows(outcomes, CALIBRATE_COLUMNS, row_of=lambda part: part.row)
+    failed = [r['bag'] for r in rows if r['error'] is not None]
+    chosen = None if cal is None else cal.threshold(rule)
+    written, also = None, {}
+    if write is not None and chosen is not None and not failed:
+        written, also = _write(write, chosen, cfg, params=params, statistic=statistic,
+                               dynamics=dynamics)
+    unit = '' if cfg.statistic == 'whitened' else ' [N·m]'
+    extra = {}
+    if table is not None:
+        extra['table'] = str(write_table(rows, CALIBRATE_COLUMNS, table))
+    if plot is not None:
+        extra['plot'] = str(plot_fleet(
+            rows, plot, {} if chosen is None else {f'{rule} rule over all bags': chosen},
+            title=f'calibrate {len(rows)} bags: collision-free max of the statistic per bag',
+            ylabel=f'collision-free max of the statistic{unit}'))
+    if as_json:
+        data: dict[str, Any] = {'rows': rows, 'failed': failed, **extra, 'all': None}
+        if cal is not None:
+            data['all'] = {k: getattr(cal, k) for k in cal.__dataclass_fields__}
+            data['all'].update({'bags': len(rows) - len(failed), 'rule': rule,
+                                'threshold': chosen, 'written': written, 'file': write})
+        stream.write(json.dumps(data, indent=2) + '\n')
+        return 1 if failed else 0
+    lines = [f'calibrate {len(rows)} bags', *format_table(rows, CALIBRATE_COLUMNS)]
+    if cal is not None:
+        lines.append(format_calibration(cal, cfg, f'all {len(rows) - len(failed)} bags', rule,
+                                        cfg.debounce_samples, where=_where(outcomes)))
+    if failed:
+        lines.append(f'failed      {len(failed)} of {len(rows)} bags (see their rows)'
+                     + (f'; {write} not written' if write is not None else ''))
+    lines += [f'{key:11s} {value}' for key, value in extra.items()]
+    stream.write('\n'.join(lines) + '\n')
+    if written is not None:
+        stream.write(_wrote(written, also, cfg, write or ''))
+    return 1 if failed else 0
+
+
 def command(args: argparse.Namespace) -> int:
-    """Run ``calibrate`` from parsed arguments."""
-    return run(bag=args.bag, factor=args.factor, quantile=args.quantile, params=args.params,
-               config=args.config, write=args.write, rule=args.rule, topic=args.topic,
-               use_ground_truth=not args.keep_collisions, as_json=bool(args.json),
-               statistic=args.statistic, chi2_level=args.chi2_level,
-               dynamics=dynamics_options(args))
+    """Run ``calibrate`` from parsed arguments (one bag as :func:`run`, several together)."""
+    bags = expand_bags(args.bags)
+    common = {'factor': args.factor, 'quantile': args.quantile, 'params': args.params,
+              'config': args.config, 'write': args.write, 'rule': args.rule,
+              'topic': args.topic, 'use_ground_truth': not args.keep_collisions,
+              'as_json': bool(args.json), 'statistic': args.statistic,
+              'chi2_level': args.chi2_level, 'dynamics': dynamics_options(args)}
+    if (names_one_bag(args.bags, bags) and args.table is None and args.scheduler is None
+            and args.plot is None):
+        check_jobs(args.jobs)
+        return run(bag=bags[0], **common)
+    return run_many(bags, jobs=args.jobs, scheduler=args.scheduler, table=args.table,
+                    plot=args.plot, progress=True if args.progress else None, **common)
 
 
 def register(subparsers: Any) -> None:
     """Add the ``calibrate`` parser to the CLI's sub-parsers."""
     parser = subparsers.add_parser(
         'calibrate',
-        help='collision threshold from a collision-free bag (paper rule and a quantile rule)',
+        help='collision threshold from collision-free bags (paper rule and a quantile rule)',
         description=(
             "Runs the detector pipeline over a collision-free recording and prints the paper's "
             'threshold (factor x max ||tau_n||) beside a quantile rule (factor x the '
             '99.9th percentile); --write puts the chosen one into a detector parameters '
-            'file.'),
+            'file. Over several bags (paths, directories of bags, globs) the rules apply to '
+            'all their collision-free samples together (one threshold), with each bag\'s own '
+            'figures in a table; the exit code is 1 when a bag failed (nothing is written '
+            'then).'),
     )
-    parser.add_argument('bag', metavar='BAG', help='collision-free rosbag2 recording')
+    parser.add_argument('bags', metavar='BAG', nargs='+',
+                        help='collision-free rosbag2 recording (directory or .mcap), a '
+                             'directory of them, or a glob')
     parser.add_argument('--factor', type=float, default=PAPER_SAFETY_FACTOR,
                         help=f'safety factor on the statistic (default {PAPER_SAFETY_FACTOR:g}, '
                              'the paper\'s)')
@@ -431,5 +408,12 @@ def register(subparsers: Any) -> None:
                         help='do not leave out samples the bag\'s ground truth marks as '
                              'collisions')
     add_dynamics_options(parser)
+    add_fleet_options(parser)
+    parser.add_argument('--plot', metavar='OUT.png',
+                        help='several bags: draw each bag\'s collision-free max over its '
+                             'start time with the threshold')
+    parser.add_argument('--progress', action='store_true',
+                        help='several bags: show progress on stderr even when it is not a '
+                             'terminal')
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
     parser.set_defaults(func=command)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ['add_dynamics_options', 'dynamics_options']
+__all__ = ['add_dynamics_options', 'add_fleet_options', 'dynamics_options']
 
 
 def dynamics_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -31,3 +31,18 @@ def add_dynamics_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--observer-gain', type=float, metavar='K', default=None,
                         help="momentum observer gain [1/s] (default: the configuration's)")
 
+
+
+def add_fleet_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--jobs``, ``--scheduler`` (exclusive) and ``--table``: a run over many bags."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--jobs', type=int, metavar='N', default=None,
+                       help='over several bags: worker processes (default: every CPU; 1 runs '
+                            'the bags one after the other in this process)')
+    where.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                       help='over several bags: run them on the Dask cluster of this '
+                            'scheduler (tcp://HOST:8786; workers need this package and the '
+                            'bags at the same paths)')
+    parser.add_argument('--table', metavar='OUT', default=None,
+                        help='write the per-bag table to OUT.csv or OUT.json (by suffix; '
+                             'Parquet needs pyarrow, not a dependency: convert the CSV)')
