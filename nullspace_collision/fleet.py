@@ -28,7 +28,6 @@ from .exceptions import InvalidValue, NullspaceCollisionError
 from .progress import Progress
 
 __all__ = [
-    'SCHEDULER_TIMEOUT',
     'Outcome',
     'check_jobs',
     'default_jobs',
@@ -38,9 +37,6 @@ __all__ = [
     'names_one_bag',
     'run_guarded',
 ]
-
-#: Seconds to wait for a Dask scheduler to answer before giving up.
-SCHEDULER_TIMEOUT = 10.0
 
 _GLOB = frozenset('*?[')
 

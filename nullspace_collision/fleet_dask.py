@@ -15,9 +15,12 @@ import os
 from typing import Any
 
 from .exceptions import ConfigError, InvalidValue
-from .fleet import SCHEDULER_TIMEOUT, Outcome, run_guarded
+from .fleet import Outcome, run_guarded
 
-__all__ = ['connect', 'map_on_cluster']
+__all__ = ['SCHEDULER_TIMEOUT', 'connect', 'map_on_cluster']
+
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+SCHEDULER_TIMEOUT = 10.0
 
 
 def connect(address: str, timeout: float | None = None) -> Any:
@@ -26,7 +29,7 @@ def connect(address: str, timeout: float | None = None) -> Any:
     Raises:
         ConfigError: ``distributed`` is not installed.
         InvalidValue: no scheduler answers there within ``timeout`` seconds (default
-            :data:`~nullspace_collision.fleet.SCHEDULER_TIMEOUT`), or the address is malformed.
+            :data:`SCHEDULER_TIMEOUT`), or the address is malformed.
     """
     try:
         import distributed

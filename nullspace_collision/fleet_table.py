@@ -36,6 +36,7 @@ from .fleet import Outcome
 __all__ = [
     'ANALYZE_COLUMNS',
     'CALIBRATE_COLUMNS',
+    'check_table',
     'format_table',
     'iso_time',
     'plot_fleet',
@@ -129,19 +130,29 @@ def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> l
     return lines
 
 
+def check_table(path: str | Path) -> Path:
+    """Return ``path`` if it names a table this module writes (by its suffix).
+
+    Raises:
+        InvalidValue: neither ``.csv`` nor ``.json`` (Parquet would need pyarrow, not a
+            dependency of this package: convert the CSV where pyarrow is installed).
+    """
+    out = Path(path)
+    if out.suffix.lower() not in ('.csv', '.json'):
+        raise InvalidValue('--table', str(out), 'a .csv or .json file (Parquet needs pyarrow, '
+                           'which this package does not depend on: convert the CSV)')
+    return out
+
+
 def write_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
                 path: str | Path) -> Path:
     """Write the rows as CSV or JSON (a list of objects), chosen by the file's suffix.
 
     Raises:
-        InvalidValue: another suffix (Parquet would need pyarrow, not a dependency of this
-            package: convert the CSV where pyarrow is installed).
+        InvalidValue: another suffix (:func:`check_table`).
     """
-    out = Path(path)
+    out = check_table(path)
     suffix = out.suffix.lower()
-    if suffix not in ('.csv', '.json'):
-        raise InvalidValue('--table', str(out), 'a .csv or .json file (Parquet needs pyarrow, '
-                           'which this package does not depend on: convert the CSV)')
     out.parent.mkdir(parents=True, exist_ok=True)
     records = [{c: row.get(c) for c in columns} for row in rows]
     if suffix == '.json':

@@ -3,8 +3,9 @@
 
 ::
 
-    nullspace-collision analyze BAG [--params FILE] [--config DETECTOR_YAML] [--threshold X]
+    nullspace-collision analyze BAG... [--params FILE] [--config DETECTOR_YAML] [--threshold X]
                                 [--topic T] [--plot OUT.png] [--json] [--progress]
+                                [--jobs N | --scheduler ADDRESS] [--table OUT.csv|OUT.json]
 
 Reads the JointState topic and, when present, the mock's ground truth
 (``/mock_xarm/ground_truth/collision``, ``.../collision_wrench``, ``.../manipulation_wrench``,
@@ -30,6 +31,14 @@ out), as ``nullspace-collision demo`` does. The output says which.
 second axis, ground-truth collision and manipulation intervals shaded, detections marked)
 over Fig. 8 (``|tau_ext|`` per joint). ``--json`` prints the same summary as one JSON object.
 A progress line goes to stderr when it is a terminal, or with ``--progress``.
+
+Several bags (paths, directories of bags, globs; a bag directory is one bag,
+:func:`~nullspace_collision.fleet.expand_bags`) are analysed each on its own, by
+:func:`~nullspace_collision.bag_analysis.analysis_row` in ``--jobs`` worker processes (default:
+every CPU) or on the Dask cluster of ``--scheduler``, and reported as one table
+(:mod:`nullspace_collision.fleet_table`): a row per bag, printed, written with ``--table``;
+``--plot`` then draws each bag's collision-free maximum over its start time. A bag that fails
+is reported in its row and the others go on; the exit code is then 1.
 """
 
 from __future__ import annotations
@@ -52,7 +61,14 @@ from ..core.detector import PAPER_SAFETY_FACTOR, BatchResult
 from ..core.runs import true_runs
 from ..detector_setup import DetectorSetup, detector_setup
 from ..fleet import check_jobs, expand_bags, map_bags, names_one_bag
-from ..fleet_table import ANALYZE_COLUMNS, format_table, plot_fleet, table_rows, write_table
+from ..fleet_table import (
+    ANALYZE_COLUMNS,
+    check_table,
+    format_table,
+    plot_fleet,
+    table_rows,
+    write_table,
+)
 from ..progress import Progress
 from .options import add_dynamics_options, add_fleet_options, dynamics_options
 
@@ -277,8 +293,8 @@ def format_many(rows: list[dict[str, Any]], summary: dict[str, Any]) -> str:
              f"{summary['events'] or 0} events"]
     if summary['bags_with_ground_truth']:
         lines[-1] += (f"; {summary['collisions']} collisions, {summary['missed']} missed, "
-                      f"{summary['false_alarms']} false alarms (the "
-                      f"{summary['bags_with_ground_truth']} bags with ground truth)")
+                      f"{summary['false_alarms']} false alarms (ground truth in "
+                      f"{summary['bags_with_ground_truth']} of {summary['bags']} bags)")
     if sug is not None:
         lines.append(f"suggested   threshold {sug['threshold']:.3f} N·m = "
                      f"{PAPER_SAFETY_FACTOR:g} x max {sug['free_max']:.3f} N·m ({sug['bag']}) "
@@ -318,6 +334,8 @@ def run_many(bags: list[str], *, config: str | None = None, params: str | None =
     stream = sys.stdout if out is None else out
     show = sys.stderr.isatty() if progress is None else progress
     check_jobs(jobs)
+    if table is not None:
+        check_table(table)
     setup = detector_setup(config, identified=params, threshold=threshold, changes=dynamics)
     build_pipeline(setup.config)  # a configuration that cannot work fails once, here
     task = functools.partial(analysis_row, setup=setup, topic=topic)

@@ -3,8 +3,8 @@
 
 ::
 
-    nullspace-collision calibrate FREE_BAG --params config/identified/my_arm.yaml
-        --write config/xarm6_detector.yaml
+    nullspace-collision calibrate FREE_BAG... --params config/identified/my_arm.yaml
+        --write config/xarm6_detector.yaml [--jobs N | --scheduler ADDRESS] [--table OUT]
 
 Runs the detector's own batch pipeline
 (:class:`~nullspace_collision.core.detector.DetectionPipeline`, built from the detector
@@ -36,6 +36,13 @@ With ``--write`` the chosen one (``--rule``) is written as ``threshold`` into a 
 parameters file (ROS ``ros__parameters`` YAML), keeping the rest of the file as it is; with
 ``--params`` too, the file is also switched to that compensation (``gravity_compensation:
 identified``, ``gravity_parameters``), since the threshold holds only with it.
+
+Over several bags (paths, directories of bags, globs) the rules apply to every bag's
+collision-free samples together: one threshold, the number that calibrating on the bags'
+concatenation gives (:func:`~nullspace_collision.bag_calibration.calibrate_many`), printed
+after a table of each bag's own figures (``--table`` writes it, ``--plot`` draws it); with
+``--statistic whitened`` one noise covariance is estimated from all the bags. ``--write``
+writes that threshold, and nothing when a bag failed (exit code 1).
 """
 
 from __future__ import annotations
@@ -55,7 +62,14 @@ from ..config import DetectorConfig, load_detector_config
 from ..core.detector import PAPER_SAFETY_FACTOR
 from ..exceptions import ConfigError, InvalidValue
 from ..fleet import Outcome, check_jobs, expand_bags, names_one_bag
-from ..fleet_table import CALIBRATE_COLUMNS, format_table, plot_fleet, table_rows, write_table
+from ..fleet_table import (
+    CALIBRATE_COLUMNS,
+    check_table,
+    format_table,
+    plot_fleet,
+    table_rows,
+    write_table,
+)
 from ..progress import Progress
 from .options import add_dynamics_options, add_fleet_options, dynamics_options
 
@@ -302,6 +316,8 @@ def run_many(bags: list[str], *, factor: float, quantile: float, params: str | N
     """
     stream = sys.stdout if out is None else out
     check_jobs(jobs)
+    if table is not None:
+        check_table(table)
     show = sys.stderr.isatty() if progress is None else progress
     outcomes, cal, cfg = calibrate_many(
         bags, factor=factor, quantile=quantile, params=params, config=_source(config, write),
@@ -334,8 +350,9 @@ def run_many(bags: list[str], *, factor: float, quantile: float, params: str | N
         return 1 if failed else 0
     lines = [f'calibrate {len(rows)} bags', *format_table(rows, CALIBRATE_COLUMNS)]
     if cal is not None:
-        lines.append(format_calibration(cal, cfg, f'all {len(rows) - len(failed)} bags', rule,
-                                        cfg.debounce_samples, where=_where(outcomes)))
+        text = format_calibration(cal, cfg, f'all {len(rows) - len(failed)} bags', rule,
+                                  cfg.debounce_samples, where=_where(outcomes))
+        lines.append(text.replace('on this bag', 'on these bags'))
     if failed:
         lines.append(f'failed      {len(failed)} of {len(rows)} bags (see their rows)'
                      + (f'; {write} not written' if write is not None else ''))
