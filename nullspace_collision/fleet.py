@@ -16,10 +16,12 @@ so the figures do not depend on where it ran.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 import concurrent.futures
+import contextlib
 from dataclasses import dataclass
 import glob
+import multiprocessing
 import os
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,7 @@ from .exceptions import InvalidValue, NullspaceCollisionError
 from .progress import Progress
 
 __all__ = [
+    'WORKER_ENVIRON',
     'Outcome',
     'check_jobs',
     'default_jobs',
@@ -39,6 +42,14 @@ __all__ = [
 ]
 
 _GLOB = frozenset('*?[')
+
+#: The environment of the worker processes, set before they import numpy: each runs one bag
+#: on one core, with one BLAS thread (what Dask's nanny gives its workers,
+#: ``distributed.nanny.pre-spawn-environ``). Two processes of two OpenBLAS threads each took
+#: longer than one process over four 60 s bags on 2 cores (5.95 s against 4.81 s); with one
+#: thread each, 4.0 s against 5.5 s.
+WORKER_ENVIRON: Mapping[str, str] = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
+                                     'OPENBLAS_NUM_THREADS': '1'}
 
 
 # -- which bags --------------------------------------------------------------------------------
@@ -222,13 +233,31 @@ def _map_processes(function: Callable[..., Any], bags: Sequence[str], jobs: int,
                    done: Callable[[Outcome], Outcome]) -> dict[str, Outcome]:
     """Run the bags in ``jobs`` worker processes; return the outcomes by bag."""
     results: dict[str, Outcome] = {}
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+    context = multiprocessing.get_context('spawn')  # new interpreters: WORKER_ENVIRON holds
+    with _environ(WORKER_ENVIRON), concurrent.futures.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=context) as pool:
         futures = {pool.submit(run_guarded, function, bag): bag for bag in bags}
         for future in concurrent.futures.as_completed(futures):
             bag = futures[future]
             try:
                 outcome = future.result()
-            except concurrent.futures.process.BrokenProcessPool as err:
-                outcome = Outcome(bag, error=f'the worker process died ({err})')
+            except Exception as err:  # a worker that died (killed, out of memory) fails its bag
+                outcome = Outcome(bag, error=' '.join(
+                    f'the worker process failed ({type(err).__name__}: {err})'.split()))
             results[bag] = done(outcome)
     return results
+
+
+@contextlib.contextmanager
+def _environ(values: Mapping[str, str]) -> Iterator[None]:
+    """Set environment variables for the block (for the processes it starts), then restore."""
+    saved = {key: os.environ.get(key) for key in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value

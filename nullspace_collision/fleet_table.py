@@ -206,7 +206,8 @@ def plot_fleet(rows: Sequence[Mapping[str, Any]], path: str | Path,
     ax.set_xlabel('bag start (UTC)')
     ax.set_ylabel(ylabel)
     ax.grid(True, lw=0.4, alpha=0.6)
-    ax.legend(loc='lower right', fontsize=9)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc='lower right', fontsize=9)
     ax.set_title(title)
     fig.autofmt_xdate()
     fig.tight_layout()

@@ -262,7 +262,7 @@ def test_calibrating_many_bags_is_calibrating_their_concatenation(
                                first.names, *(np.concatenate([getattr(first, f),
                                                               getattr(second, f)])
                                               for f in ('position', 'velocity', 'effort')))
-    both = cli_json(capsys, 'calibrate', str(a), str(b), '--config', str(MOCK))
+    both = cli_json(capsys, 'calibrate', str(a), str(b), '--config', str(MOCK), '--jobs', '1')
     joined = cli_json(capsys, 'calibrate', str(tmp_path / 'ab'), '--config', str(MOCK))
     for key in ('paper_threshold', 'quantile_threshold', 'max_norm', 'quantile_norm',
                 'mean_norm', 'max_gain'):
@@ -290,7 +290,7 @@ def test_whitened_over_many_bags_estimates_one_covariance(
     shutil.copy(MOCK, target)
     bags = [BAGS / 'free_motion', BAGS / 'pick_and_place_free']
     data = cli_json(capsys, 'calibrate', *map(str, bags), '--config', str(MOCK), '--statistic',
-                    'whitened', '--rule', 'chi2', '--write', str(target))
+                    'whitened', '--rule', 'chi2', '--write', str(target), '--jobs', '1')
     written = load_detector_config(target)
     cfg = calibration_config(config=str(MOCK))
     pipeline = build_pipeline(cfg)
