@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .analysis import VELOCITY_TIME_CONSTANT
 from .arrays import BoolArray, FloatArray, IntArray
 from .calibration import (
     CHI2_LEVEL,
@@ -45,7 +46,6 @@ from .fleet_table import iso_time, robot_name, stamp_duration
 from .progress import Progress
 
 __all__ = [
-    'VELOCITY_TIME_CONSTANT',
     'BagStatistic',
     'bag_statistic',
     'calibrate',
@@ -56,10 +56,6 @@ __all__ = [
     'fleet_covariance',
     'whitened_config',
 ]
-
-#: Time constant of the causal velocity filter used when a bag has no velocities [s].
-VELOCITY_TIME_CONSTANT = 0.01
-
 
 def _ground_truth_collision(bag: Path, stamps: NDArray[np.int64],
                             log_times: NDArray[np.int64]) -> NDArray[np.bool_] | None:
