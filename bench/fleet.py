@@ -19,20 +19,23 @@ one BLAS thread each) against two forked ones that keep numpy's default BLAS thr
 this machine): why the workers get one.
 
 Wall times are of the whole command (interpreter start included). The target: ``--jobs 2`` at
-least 1.7 times as fast as ``--jobs 1`` on a 2-core machine. The per-bag figures of the three
-tables must be identical, and equal to :func:`~nullspace_collision.bag_analysis.analyze_bag`
-(what ``analyze BAG`` runs) on each bag alone in this process: on one machine, the same code
-on the same data, so compared for equality.
+least 1.7 times as fast as ``--jobs 1`` on a 2-core machine (with both cores free). The
+per-bag figures of the three tables must be identical, and equal to
+:func:`~nullspace_collision.bag_analysis.analyze_bag` (what ``analyze BAG`` runs) on each bag
+alone in this process: on one machine, the same code on the same data, so compared for
+equality.
 
 Size. The full size asked for is 20 one-hour bags at 250 Hz. ``--probe`` (on by default in a
 full run) first times generating one such bag and analysing it, and records the estimate of
-the full size; measured that way on the project's shared 2-core machine (70 s to generate,
-26 s to analyse one hour), 20 one-hour bags would take about 38 minutes of wall time (20 x 70
-s of generation on 2 cores, and 20 x 26 s for each of ``--jobs 1`` and the check on each bag
-alone, half that for ``--jobs 2`` and the cluster), more than the 25 minutes the benchmark may
-take on a machine shared with other jobs. The default is therefore 20 bags of 15 minutes each
-(``--bags``, ``--duration``): the same number of bags for the scheduling, a quarter of the
-samples. The load average before and after is recorded: other jobs share the machine.
+the full run from it (generation two at a time; ``--jobs 1`` and the check on each bag alone
+one bag at a time, ``--jobs 2`` and the cluster two). Measured so on this project's shared
+2-core machine, one hour takes 70 to 110 s to generate and 26 to 44 s to analyse (the lower
+figures with the machine nearly idle), and the full size 40 to 60 minutes, more than the 25
+minutes the benchmark may take on a machine that other jobs share; 20 bags of 15 minutes took
+34 minutes in all there, with other jobs running. The default is therefore 20 bags of 5
+minutes (``--bags``, ``--duration``): the same number of bags for the scheduling, a twelfth
+of the samples. Wall times depend on what else runs: each mode records its CPU time over its
+wall time (the cores it had on average) and the load average after it.
 
 Writes ``bench/results/fleet.json``. Run: ``.venv/bin/python bench/fleet.py``
 (``--quick``: 4 bags of 60 s, no probe).
@@ -48,6 +51,7 @@ import json
 import multiprocessing
 import os
 from pathlib import Path
+import resource
 import subprocess
 import sys
 import tempfile
@@ -63,6 +67,11 @@ SCENARIOS = ('paper_u_cycle', 'collision_only', 'manipulation_only', 'free_motio
 ASKED = {'bags': 20, 'duration_s': 3600.0}
 #: Wall time the benchmark may take on the shared machine [s].
 BUDGET_S = 25 * 60.0
+#: The length of each bag run by default [s], and why (see the docstring).
+DURATION_S = 300.0
+WHY = ('20 one-hour bags would take longer than the budget on this shared 2-core machine '
+       '(the probe estimates it; 20 bags of 900 s took 34 minutes in all here with other jobs '
+       'running): the same number of bags, each 5 minutes long')
 CLI = [sys.executable, '-m', 'nullspace_collision.cli']
 #: Row figures compared with analyze_bag on each bag alone.
 FIGURES = ('samples', 'free_samples', 'duration_s', 'free_max', 'suggested_threshold', 'events',
@@ -74,13 +83,48 @@ def load_average() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
-def timed(command: Sequence[str]) -> tuple[float, int]:
-    """Run ``command``; return its wall time [s] and exit code (its output discarded)."""
-    start = time.perf_counter()
+class Clock:
+    """The wall time of a block, the CPU time spent in it, and the load after it.
+
+    CPU time counts this process, its children that ended in the block (a command and the
+    workers it started) and ``others`` (processes that outlive the block: a cluster's
+    workers); over the wall time it is the number of cores the block had on average.
+    """
+
+    def __init__(self, others: Sequence[Any] = ()) -> None:
+        self.others = list(others)
+        self.figures: dict[str, float] = {}
+
+    def _cpu(self) -> float:
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return (time.process_time() + children.ru_utime + children.ru_stime
+                + sum(sum(p.cpu_times()[:2]) for p in self.others))
+
+    def __enter__(self) -> Clock:
+        self._wall, self._cpu0 = time.perf_counter(), self._cpu()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        wall = time.perf_counter() - self._wall
+        cpu = self._cpu() - self._cpu0
+        self.figures = {'wall_s': round(wall, 2), 'cpu_s': round(cpu, 1),
+                        'cores_used': round(cpu / wall, 2),
+                        'load_1min_after': round(os.getloadavg()[0], 2)}
+
+
+def run(command: Sequence[str]) -> int:
+    """Run ``command`` (its output discarded but for errors); return its exit code."""
     done = subprocess.run(list(command), capture_output=True, text=True, check=False)
     if done.returncode not in (0, 1):
         sys.stderr.write(done.stderr[-2000:])
-    return time.perf_counter() - start, done.returncode
+    return done.returncode
+
+
+def timed(command: Sequence[str]) -> tuple[float, int]:
+    """Run ``command``; return its wall time [s] and exit code."""
+    start = time.perf_counter()
+    code = run(command)
+    return time.perf_counter() - start, code
 
 
 def generate(folder: Path, count: int, duration: float) -> tuple[float, list[dict[str, Any]]]:
@@ -129,14 +173,13 @@ def probe(folder: Path) -> dict[str, Any]:
             'budget_s': BUDGET_S, 'fits': bool(estimate <= BUDGET_S)}
 
 
-def alone(bags: Sequence[Path]) -> tuple[float, dict[str, dict[str, Any]]]:
-    """Return the wall time and the figures of analyze_bag on each bag alone, in this process."""
+def alone(bags: Sequence[Path]) -> dict[str, dict[str, Any]]:
+    """Return the figures of analyze_bag on each bag alone, in this process."""
     from nullspace_collision.bag_analysis import analyze_bag
     from nullspace_collision.detector_setup import detector_setup
 
     setup = detector_setup()
     figures = {}
-    start = time.perf_counter()
     for bag in bags:
         recording, _, found = analyze_bag(bag, setup)
         truth = found.ground_truth
@@ -148,42 +191,45 @@ def alone(bags: Sequence[Path]) -> tuple[float, dict[str, dict[str, Any]]]:
             'collisions': len(found.collisions) if truth else None,
             'missed': len(found.missed) if truth else None,
             'false_alarms': len(found.false_alarms) if truth else None}
-    return time.perf_counter() - start, figures
+    return figures
 
 
 Rows = list[dict[str, Any]]
+Figures = dict[str, dict[str, float]]
 
 
-def run_modes(folder: Path,
-              tables: Path) -> tuple[dict[str, float], dict[str, int], dict[str, Rows]]:
-    """Run analyze over the folder in each mode; return wall times, exit codes, tables."""
+def run_modes(folder: Path, tables: Path) -> tuple[Figures, dict[str, int], dict[str, Rows]]:
+    """Run analyze over the folder in each mode; return its figures, exit codes and tables."""
     from distributed import Client, LocalCluster
+    import psutil
 
-    walls: dict[str, float] = {}
+    figures: Figures = {}
     codes: dict[str, int] = {}
     rows: dict[str, Rows] = {}
     for mode, extra in (('jobs_1', ['--jobs', '1']), ('jobs_2', ['--jobs', '2'])):
         table = tables / f'{mode}.json'
-        walls[mode], codes[mode] = timed([*CLI, 'analyze', str(folder), *extra, '--table',
-                                          str(table)])
-        rows[mode] = json.loads(table.read_text())
+        with Clock() as clock:
+            codes[mode] = run([*CLI, 'analyze', str(folder), *extra, '--table', str(table)])
+        figures[mode], rows[mode] = clock.figures, json.loads(table.read_text())
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host='127.0.0.1',
                       dashboard_address=None) as cluster, Client(cluster) as client:
         client.wait_for_workers(2)
         client.run(__import__, 'nullspace_collision.bag_analysis')  # warm: a running cluster
+        workers = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
         table = tables / 'cluster.json'
-        walls['cluster_2_workers'], codes['cluster_2_workers'] = timed(
-            [*CLI, 'analyze', str(folder), '--scheduler', cluster.scheduler_address,
-             '--table', str(table)])
+        with Clock(workers) as clock:
+            codes['cluster_2_workers'] = run([*CLI, 'analyze', str(folder), '--scheduler',
+                                              cluster.scheduler_address, '--table', str(table)])
+        figures['cluster_2_workers'] = clock.figures
         rows['cluster_2_workers'] = json.loads(table.read_text())
-    return walls, codes, rows
+    return figures, codes, rows
 
 
-def blas_threads(bags: Sequence[Path]) -> tuple[dict[str, float], dict[str, Rows]]:
+def blas_threads(bags: Sequence[Path]) -> tuple[Figures, dict[str, Rows]]:
     """Time two worker processes of this process, with one BLAS thread and with numpy's default.
 
     Fresh interpreters with one BLAS thread each (what ``--jobs 2`` starts), against forked
-    ones that keep the BLAS threads numpy started in this process. Returns the wall times and
+    ones that keep the BLAS threads numpy started in this process. Returns the figures and
     the rows of each.
     """
     from nullspace_collision.bag_analysis import analysis_row
@@ -192,15 +238,15 @@ def blas_threads(bags: Sequence[Path]) -> tuple[dict[str, float], dict[str, Rows
 
     task = functools.partial(analysis_row, setup=detector_setup())
     names = [str(b) for b in bags]
-    start = time.perf_counter()
-    spawned = [o.value for o in map_bags(task, names, jobs=2)]
-    walls = {'spawned_one_blas_thread': time.perf_counter() - start}
-    start = time.perf_counter()
-    with concurrent.futures.ProcessPoolExecutor(
+    with Clock() as spawned:
+        spawned_rows = [o.value for o in map_bags(task, names, jobs=2)]
+    with Clock() as forked, concurrent.futures.ProcessPoolExecutor(
             max_workers=2, mp_context=multiprocessing.get_context('fork')) as pool:
-        forked = list(pool.map(task, names))
-    walls['forked_default_blas_threads'] = time.perf_counter() - start
-    return walls, {'spawned_one_blas_thread': spawned, 'forked_default_blas_threads': forked}
+        forked_rows = list(pool.map(task, names))
+    return ({'spawned_one_blas_thread': spawned.figures,
+             'forked_default_blas_threads': forked.figures},
+            {'spawned_one_blas_thread': spawned_rows,
+             'forked_default_blas_threads': forked_rows})
 
 
 def compare(rows: dict[str, Rows],
@@ -220,8 +266,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='4 bags of 60 s, no probe')
     parser.add_argument('--bags', type=int, default=20, help='bags (default 20)')
-    parser.add_argument('--duration', type=float, default=900.0,
-                        help='length of each bag [s] (default 900; see the docstring)')
+    parser.add_argument('--duration', type=float, default=DURATION_S,
+                        help=f'length of each bag [s] (default {DURATION_S:g}; see the '
+                             f'docstring)')
     parser.add_argument('--probe', action=argparse.BooleanOptionalAction, default=None,
                         help='first time one bag of the asked size (default: on, off with '
                              '--quick)')
@@ -237,53 +284,63 @@ def main(argv: Sequence[str] | None = None) -> int:
         tables.mkdir()
         probed = probe(folder) if do_probe else None
         generated, plan = generate(folder, count, duration)
-        walls, codes, rows = run_modes(folder, tables)
-        walls['each_bag_alone_in_process'], reference = alone(sorted(folder.iterdir()))
+        modes, codes, rows = run_modes(folder, tables)
+        with Clock() as clock:
+            reference = alone(sorted(folder.iterdir()))
+        modes['each_bag_alone_in_process'] = clock.figures
         pools, pool_rows = blas_threads(sorted(folder.iterdir()))
     same = compare(rows, reference)
     same.update({f'{mode}_equals_jobs_1': got == rows['jobs_1']
                  for mode, got in pool_rows.items()})
-    speedup = {mode: round(walls['jobs_1'] / walls[mode], 2)
+    base = modes['jobs_1']['wall_s']
+    speedup = {mode: round(base / modes[mode]['wall_s'], 2)
                for mode in ('jobs_2', 'cluster_2_workers')}
     samples = sum(row['samples'] or 0 for row in rows['jobs_1'])
+    for figures in (*modes.values(), *pools.values()):
+        figures['samples_per_s'] = round(samples / figures['wall_s'])
     payload = {
         'quick': bool(args.quick),
         'size': {
             'asked': ASKED, 'run': {'bags': count, 'duration_s': duration, 'rate_hz': RATE_HZ,
                                     'samples': samples,
                                     'size_mb': round(sum(b['size_mb'] for b in plan), 1)},
-            'why': ('the asked size would take longer than the budget on this shared 2-core '
-                    'machine (see probe); the same number of bags, each shorter'
-                    if (count, duration) != (ASKED['bags'], ASKED['duration_s']) else
-                    'the asked size'),
-            'probe': probed, 'bags': plan},
+            'why': WHY if (count, duration) != (ASKED['bags'], ASKED['duration_s'])
+            else 'the asked size', 'probe': probed, 'bags': plan},
         'generate_wall_s': round(generated, 1),
-        'wall_s': {k: round(v, 2) for k, v in walls.items()},
-        'samples_per_s': {k: round(samples / v) for k, v in walls.items()},
+        'modes': modes,
         'speedup_over_jobs_1': speedup,
-        'two_workers_in_process_s': {k: round(v, 2) for k, v in pools.items()},
+        'two_workers_in_process': pools,
         'target': {'speedup_jobs_2': TARGET_SPEEDUP,
                    'met': bool(speedup['jobs_2'] >= TARGET_SPEEDUP)},
         'identical': same, 'exit_codes': codes,
         'load_average': {'before': before, 'after': load_average(),
-                         'note': 'other jobs share this 2-core machine'},
+                         'note': 'other jobs share this 2-core machine: cores_used says how '
+                                 'much of it each mode had'},
         'runtime_s': round(time.perf_counter() - started),
     }
     path = write_result(NAME, payload, args.out)
-    print(f'{count} bags x {duration:g} s at {RATE_HZ:g} Hz ({samples} samples); load average '
-          f'{before} -> {payload["load_average"]["after"]}')
+    report(payload)
+    print(f'wrote {path}')
+    return 0 if all(same.values()) else 1
+
+
+def report(payload: dict[str, Any]) -> None:
+    """Print the figures of a run."""
+    run_size, probed = payload['size']['run'], payload['size']['probe']
+    print(f'{run_size["bags"]} bags x {run_size["duration_s"]:g} s at {RATE_HZ:g} Hz '
+          f'({run_size["samples"]} samples); load average {payload["load_average"]["before"]} '
+          f'-> {payload["load_average"]["after"]}')
     if probed:
         print(f'probe: one {ASKED["duration_s"]:g} s bag: simulate {probed["simulate_s"]} s, '
               f'analyze {probed["analyze_s"]} s; full size estimate '
               f'{probed["full_size_estimate_s"]} s (budget {BUDGET_S:g} s)')
-    print_table(['mode', 'wall [s]', 'samples/s', 'speed-up'],
-                [[mode, round(wall, 2), payload['samples_per_s'][mode],
-                  speedup.get(mode, 1.0 if mode == 'jobs_1' else '')]
-                 for mode, wall in walls.items()])
-    print(f'two workers in this process: {payload["two_workers_in_process_s"]}')
-    print(f'identical: {same}')
-    print(f'wrote {path}')
-    return 0 if all(same.values()) else 1
+    speedup = payload['speedup_over_jobs_1']
+    every = {**payload['modes'], **{f'in process, {k}': v
+                                    for k, v in payload['two_workers_in_process'].items()}}
+    print_table(['mode', 'wall [s]', 'cpu [s]', 'cores used', 'samples/s', 'speed-up'],
+                [[mode, f['wall_s'], f['cpu_s'], f['cores_used'], f['samples_per_s'],
+                  speedup.get(mode, '')] for mode, f in every.items()])
+    print(f'identical: {payload["identical"]}')
 
 
 if __name__ == '__main__':
