@@ -32,7 +32,7 @@ one bag at a time, ``--jobs 2`` and the cluster two). Measured so on this projec
 2-core machine, one hour takes 70 to 110 s to generate and 26 to 44 s to analyse (the lower
 figures with the machine nearly idle), and the full size 40 to 60 minutes, more than the 25
 minutes the benchmark may take on a machine that other jobs share; 20 bags of 15 minutes took
-34 minutes in all there, with other jobs running. The default is therefore 20 bags of 5
+32 minutes in all there, with other jobs running. The default is therefore 20 bags of 5
 minutes (``--bags``, ``--duration``): the same number of bags for the scheduling, a twelfth
 of the samples. Wall times depend on what else runs: each mode records its CPU time over its
 wall time (the cores it had on average) and the load average after it.
@@ -70,7 +70,7 @@ BUDGET_S = 25 * 60.0
 #: The length of each bag run by default [s], and why (see the docstring).
 DURATION_S = 300.0
 WHY = ('20 one-hour bags would take longer than the budget on this shared 2-core machine '
-       '(the probe estimates it; 20 bags of 900 s took 34 minutes in all here with other jobs '
+       '(the probe estimates it; 20 bags of 900 s took 32 minutes in all here with other jobs '
        'running): the same number of bags, each 5 minutes long')
 CLI = [sys.executable, '-m', 'nullspace_collision.cli']
 #: Row figures compared with analyze_bag on each bag alone.
