@@ -12,11 +12,12 @@ process, three times:
 * ``--jobs 2``: two worker processes;
 * ``--scheduler ADDRESS``: a ``distributed.LocalCluster`` of 2 worker processes of one thread
   each, started by this script on 127.0.0.1 without a dashboard (workers warmed up by
-  importing the package first, as on a cluster that is already running).
+  importing the package first, as on a cluster that is already running), once with Dask's
+  default worker environment and once without its ``MALLOC_TRIM_THRESHOLD_`` (the docs'
+  advice: with it every large numpy array is mapped and unmapped again, system time);
 
-and, inside this script, two worker processes as ``--jobs 2`` starts them (fresh interpreters,
-one BLAS thread each) against two forked ones that keep numpy's default BLAS threads (two on
-this machine): why the workers get one.
+and, inside this script, two worker processes as ``--jobs 2`` starts them on Linux (forked)
+against two fresh interpreters with one BLAS thread each (as Dask's nanny starts workers).
 
 Wall times are of the whole command (interpreter start included). The target: ``--jobs 2`` at
 least 1.7 times as fast as ``--jobs 1`` on a 2-core machine (with both cores free). The
@@ -198,39 +199,60 @@ Rows = list[dict[str, Any]]
 Figures = dict[str, dict[str, float]]
 
 
-def run_modes(folder: Path, tables: Path) -> tuple[Figures, dict[str, int], dict[str, Rows]]:
-    """Run analyze over the folder in each mode; return its figures, exit codes and tables."""
+#: The dask config that unsets the nanny's MALLOC_TRIM_THRESHOLD_ for its workers (the docs'
+#: advice; the environment variable that does it for ``dask worker``).
+NO_MALLOC_TRIM = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None}
+ONE_BLAS_THREAD = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'}
+
+
+def on_cluster(folder: Path, table: Path, config: dict[str, Any]) -> tuple[dict[str, float], int]:
+    """Run analyze on a fresh 2-worker LocalCluster with the dask ``config``; return figures.
+
+    A nanny sets its workers' environment in its own process too: this process's is restored.
+    """
+    import dask
     from distributed import Client, LocalCluster
     import psutil
 
+    saved = dict(os.environ)
+    try:
+        with dask.config.set(config), LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, host='127.0.0.1',
+                dashboard_address=None) as cluster, Client(cluster) as client:
+            client.wait_for_workers(2)
+            client.run(__import__, 'nullspace_collision.bag_analysis')  # warm, as if running
+            workers = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
+            with Clock(workers) as clock:
+                code = run([*CLI, 'analyze', str(folder), '--scheduler',
+                            cluster.scheduler_address, '--table', str(table)])
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    return clock.figures, code
+
+
+def run_modes(folder: Path, tables: Path) -> tuple[Figures, dict[str, int], dict[str, Rows]]:
+    """Run analyze over the folder in each mode; return its figures, exit codes and tables."""
     figures: Figures = {}
     codes: dict[str, int] = {}
-    rows: dict[str, Rows] = {}
     for mode, extra in (('jobs_1', ['--jobs', '1']), ('jobs_2', ['--jobs', '2'])):
-        table = tables / f'{mode}.json'
         with Clock() as clock:
-            codes[mode] = run([*CLI, 'analyze', str(folder), *extra, '--table', str(table)])
-        figures[mode], rows[mode] = clock.figures, json.loads(table.read_text())
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host='127.0.0.1',
-                      dashboard_address=None) as cluster, Client(cluster) as client:
-        client.wait_for_workers(2)
-        client.run(__import__, 'nullspace_collision.bag_analysis')  # warm: a running cluster
-        workers = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
-        table = tables / 'cluster.json'
-        with Clock(workers) as clock:
-            codes['cluster_2_workers'] = run([*CLI, 'analyze', str(folder), '--scheduler',
-                                              cluster.scheduler_address, '--table', str(table)])
-        figures['cluster_2_workers'] = clock.figures
-        rows['cluster_2_workers'] = json.loads(table.read_text())
+            codes[mode] = run([*CLI, 'analyze', str(folder), *extra, '--table',
+                               str(tables / f'{mode}.json')])
+        figures[mode] = clock.figures
+    for mode, config in (('cluster_2_workers', {}),
+                         ('cluster_2_workers_no_malloc_trim', NO_MALLOC_TRIM)):
+        figures[mode], codes[mode] = on_cluster(folder, tables / f'{mode}.json', config)
+    rows = {mode: json.loads((tables / f'{mode}.json').read_text()) for mode in figures}
     return figures, codes, rows
 
 
 def blas_threads(bags: Sequence[Path]) -> tuple[Figures, dict[str, Rows]]:
-    """Time two worker processes of this process, with one BLAS thread and with numpy's default.
+    """Time two worker processes of this process: forked, and fresh with one BLAS thread.
 
-    Fresh interpreters with one BLAS thread each (what ``--jobs 2`` starts), against forked
-    ones that keep the BLAS threads numpy started in this process. Returns the figures and
-    the rows of each.
+    Forked ones (what ``--jobs 2`` starts on Linux) keep the modules and the BLAS threads
+    numpy started here; fresh interpreters with one BLAS thread each are how Dask's nanny
+    starts its workers. Returns the figures and the rows of each.
     """
     from nullspace_collision.bag_analysis import analysis_row
     from nullspace_collision.detector_setup import detector_setup
@@ -238,15 +260,19 @@ def blas_threads(bags: Sequence[Path]) -> tuple[Figures, dict[str, Rows]]:
 
     task = functools.partial(analysis_row, setup=detector_setup())
     names = [str(b) for b in bags]
-    with Clock() as spawned:
-        spawned_rows = [o.value for o in map_bags(task, names, jobs=2)]
-    with Clock() as forked, concurrent.futures.ProcessPoolExecutor(
-            max_workers=2, mp_context=multiprocessing.get_context('fork')) as pool:
-        forked_rows = list(pool.map(task, names))
-    return ({'spawned_one_blas_thread': spawned.figures,
-             'forked_default_blas_threads': forked.figures},
-            {'spawned_one_blas_thread': spawned_rows,
-             'forked_default_blas_threads': forked_rows})
+    with Clock() as forked:
+        forked_rows = [o.value for o in map_bags(task, names, jobs=2)]
+    saved = dict(os.environ)
+    os.environ.update(ONE_BLAS_THREAD)
+    try:
+        with Clock() as fresh, concurrent.futures.ProcessPoolExecutor(
+                max_workers=2, mp_context=multiprocessing.get_context('spawn')) as pool:
+            fresh_rows = list(pool.map(task, names))
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    return ({'forked': forked.figures, 'fresh_one_blas_thread': fresh.figures},
+            {'forked': forked_rows, 'fresh_one_blas_thread': fresh_rows})
 
 
 def compare(rows: dict[str, Rows],
@@ -294,7 +320,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                  for mode, got in pool_rows.items()})
     base = modes['jobs_1']['wall_s']
     speedup = {mode: round(base / modes[mode]['wall_s'], 2)
-               for mode in ('jobs_2', 'cluster_2_workers')}
+               for mode in ('jobs_2', 'cluster_2_workers', 'cluster_2_workers_no_malloc_trim')}
     samples = sum(row['samples'] or 0 for row in rows['jobs_1'])
     for figures in (*modes.values(), *pools.values()):
         figures['samples_per_s'] = round(samples / figures['wall_s'])

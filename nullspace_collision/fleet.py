@@ -16,12 +16,10 @@ so the figures do not depend on where it ran.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 import concurrent.futures
-import contextlib
 from dataclasses import dataclass
 import glob
-import multiprocessing
 import os
 from pathlib import Path
 from typing import Any
@@ -30,7 +28,6 @@ from .exceptions import InvalidValue, NullspaceCollisionError
 from .progress import Progress
 
 __all__ = [
-    'WORKER_ENVIRON',
     'Outcome',
     'check_jobs',
     'default_jobs',
@@ -42,14 +39,6 @@ __all__ = [
 ]
 
 _GLOB = frozenset('*?[')
-
-#: The environment of the worker processes, set before they import numpy: each runs one bag
-#: on one core, with one BLAS thread (what Dask's nanny gives its workers,
-#: ``distributed.nanny.pre-spawn-environ``). Two processes of two OpenBLAS threads each took
-#: longer than one process over four 60 s bags on 2 cores (5.95 s against 4.81 s); with one
-#: thread each, 4.0 s against 5.5 s.
-WORKER_ENVIRON: Mapping[str, str] = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
-                                     'OPENBLAS_NUM_THREADS': '1'}
 
 
 # -- which bags --------------------------------------------------------------------------------
@@ -231,11 +220,15 @@ class _Tally:
 
 def _map_processes(function: Callable[..., Any], bags: Sequence[str], jobs: int,
                    done: Callable[[Outcome], Outcome]) -> dict[str, Outcome]:
-    """Run the bags in ``jobs`` worker processes; return the outcomes by bag."""
+    """Run the bags in ``jobs`` worker processes; return the outcomes by bag.
+
+    The platform's way of starting them: forked on Linux, with the modules already loaded.
+    Fresh interpreters with one BLAS thread each (as Dask's nanny starts its workers) were
+    slower, for the imports each makes again, and the BLAS threads numpy starts cost nothing
+    measurable here (``bench/fleet.py``, ``two_workers_in_process`` in its results).
+    """
     results: dict[str, Outcome] = {}
-    context = multiprocessing.get_context('spawn')  # new interpreters: WORKER_ENVIRON holds
-    with _environ(WORKER_ENVIRON), concurrent.futures.ProcessPoolExecutor(
-            max_workers=jobs, mp_context=context) as pool:
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(run_guarded, function, bag): bag for bag in bags}
         for future in concurrent.futures.as_completed(futures):
             bag = futures[future]
@@ -247,17 +240,3 @@ def _map_processes(function: Callable[..., Any], bags: Sequence[str], jobs: int,
             results[bag] = done(outcome)
     return results
 
-
-@contextlib.contextmanager
-def _environ(values: Mapping[str, str]) -> Iterator[None]:
-    """Set environment variables for the block (for the processes it starts), then restore."""
-    saved = {key: os.environ.get(key) for key in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
