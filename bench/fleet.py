@@ -19,7 +19,9 @@ process, three times:
 and, inside this script, two worker processes as ``--jobs 2`` starts them on Linux (forked)
 against two fresh interpreters with one BLAS thread each (as Dask's nanny starts workers).
 
-Wall times are of the whole command (interpreter start included). The target: ``--jobs 2`` at
+Each mode runs ``--repeat`` times (2; the two ``--jobs`` in turn), the fastest run kept (the
+machine is shared: the fastest run is the least disturbed), every wall time recorded. Wall
+times are of the whole command (interpreter start included). The target: ``--jobs 2`` at
 least 1.7 times as fast as ``--jobs 1`` on a 2-core machine (with both cores free). The
 per-bag figures of the three tables must be identical, and equal to
 :func:`~nullspace_collision.bag_analysis.analyze_bag` (what ``analyze BAG`` runs) on each bag
@@ -94,7 +96,7 @@ class Clock:
 
     def __init__(self, others: Sequence[Any] = ()) -> None:
         self.others = list(others)
-        self.figures: dict[str, float] = {}
+        self.figures: dict[str, Any] = {}
 
     def _cpu(self) -> float:
         children = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -196,7 +198,7 @@ def alone(bags: Sequence[Path]) -> dict[str, dict[str, Any]]:
 
 
 Rows = list[dict[str, Any]]
-Figures = dict[str, dict[str, float]]
+Figures = dict[str, dict[str, Any]]
 
 
 #: The dask config that unsets the nanny's MALLOC_TRIM_THRESHOLD_ for its workers (the docs'
@@ -205,10 +207,20 @@ NO_MALLOC_TRIM = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': 
 ONE_BLAS_THREAD = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'}
 
 
-def on_cluster(folder: Path, table: Path, config: dict[str, Any]) -> tuple[dict[str, float], int]:
-    """Run analyze on a fresh 2-worker LocalCluster with the dask ``config``; return figures.
+def keep_best(figures: Figures, mode: str, clock: Clock) -> None:
+    """Keep the figures of ``mode``'s fastest run, and every run's wall time."""
+    walls = [*figures.get(mode, {}).get('walls_s', []), clock.figures['wall_s']]
+    if mode not in figures or clock.figures['wall_s'] < figures[mode]['wall_s']:
+        figures[mode] = dict(clock.figures)
+    figures[mode]['walls_s'] = walls
+
+
+def on_cluster(folder: Path, table: Path, config: dict[str, Any], mode: str, repeat: int,
+               figures: Figures) -> int:
+    """Run analyze ``repeat`` times on a fresh 2-worker LocalCluster with the dask ``config``.
 
     A nanny sets its workers' environment in its own process too: this process's is restored.
+    Returns the exit code of the last run.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -222,27 +234,35 @@ def on_cluster(folder: Path, table: Path, config: dict[str, Any]) -> tuple[dict[
             client.wait_for_workers(2)
             client.run(__import__, 'nullspace_collision.bag_analysis')  # warm, as if running
             workers = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
-            with Clock(workers) as clock:
-                code = run([*CLI, 'analyze', str(folder), '--scheduler',
-                            cluster.scheduler_address, '--table', str(table)])
+            for _ in range(repeat):
+                with Clock(workers) as clock:
+                    code = run([*CLI, 'analyze', str(folder), '--scheduler',
+                                cluster.scheduler_address, '--table', str(table)])
+                keep_best(figures, mode, clock)
     finally:
         os.environ.clear()
         os.environ.update(saved)
-    return clock.figures, code
+    return code
 
 
-def run_modes(folder: Path, tables: Path) -> tuple[Figures, dict[str, int], dict[str, Rows]]:
-    """Run analyze over the folder in each mode; return its figures, exit codes and tables."""
+def run_modes(folder: Path, tables: Path,
+              repeat: int) -> tuple[Figures, dict[str, int], dict[str, Rows]]:
+    """Run analyze over the folder in each mode, ``repeat`` times (the two --jobs in turn).
+
+    Returns the figures of each mode's fastest run, the exit codes and the tables.
+    """
     figures: Figures = {}
     codes: dict[str, int] = {}
-    for mode, extra in (('jobs_1', ['--jobs', '1']), ('jobs_2', ['--jobs', '2'])):
-        with Clock() as clock:
-            codes[mode] = run([*CLI, 'analyze', str(folder), *extra, '--table',
-                               str(tables / f'{mode}.json')])
-        figures[mode] = clock.figures
+    for _ in range(repeat):
+        for mode, extra in (('jobs_1', ['--jobs', '1']), ('jobs_2', ['--jobs', '2'])):
+            with Clock() as clock:
+                codes[mode] = run([*CLI, 'analyze', str(folder), *extra, '--table',
+                                   str(tables / f'{mode}.json')])
+            keep_best(figures, mode, clock)
     for mode, config in (('cluster_2_workers', {}),
                          ('cluster_2_workers_no_malloc_trim', NO_MALLOC_TRIM)):
-        figures[mode], codes[mode] = on_cluster(folder, tables / f'{mode}.json', config)
+        codes[mode] = on_cluster(folder, tables / f'{mode}.json', config, mode, repeat,
+                                 figures)
     rows = {mode: json.loads((tables / f'{mode}.json').read_text()) for mode in figures}
     return figures, codes, rows
 
@@ -298,8 +318,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--probe', action=argparse.BooleanOptionalAction, default=None,
                         help='first time one bag of the asked size (default: on, off with '
                              '--quick)')
+    parser.add_argument('--repeat', type=int, default=2,
+                        help='runs of each mode, the fastest kept (default 2; the machine is '
+                             'shared: the fastest run is the least disturbed)')
     parser.add_argument('--out', help='result file (default bench/results/fleet.json)')
     args = parser.parse_args(argv)
+    if args.quick:
+        args.repeat = 1
     count, duration = (4, 60.0) if args.quick else (args.bags, args.duration)
     do_probe = (not args.quick) if args.probe is None else args.probe
     before = load_average()
@@ -310,7 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         tables.mkdir()
         probed = probe(folder) if do_probe else None
         generated, plan = generate(folder, count, duration)
-        modes, codes, rows = run_modes(folder, tables)
+        modes, codes, rows = run_modes(folder, tables, args.repeat)
         with Clock() as clock:
             reference = alone(sorted(folder.iterdir()))
         modes['each_bag_alone_in_process'] = clock.figures
@@ -326,6 +351,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         figures['samples_per_s'] = round(samples / figures['wall_s'])
     payload = {
         'quick': bool(args.quick),
+        'repeat': args.repeat,
         'size': {
             'asked': ASKED, 'run': {'bags': count, 'duration_s': duration, 'rate_hz': RATE_HZ,
                                     'samples': samples,
