@@ -154,9 +154,31 @@ def _title(recording: Recording, found: Analysis) -> str:
     return f'analyze {Path(recording.path).name}: ' + ', '.join(parts)
 
 
+def _draw_task_force(fx: Any, t: np.ndarray, result: BatchResult,
+                     truth: np.ndarray | None) -> None:
+    """Draw the tool force estimate per task direction (and the true manipulation force)."""
+    force = np.asarray(result.task_force)
+    if force.ndim == 2:
+        tf, values = _envelope(t, np.abs(force), PLOT_POINTS)
+        for k in range(values.shape[1]):
+            fx.plot(tf, values[:, k], lw=1.0,
+                    label=rf'$|\hat x_{k + 1}|$ (tool force estimate, direction {k + 1})')
+    if truth is not None:
+        tt, magnitude = _envelope(t, np.asarray(truth)[:, None], PLOT_POINTS)
+        fx.plot(tt, magnitude[:, 0], color='tab:blue', lw=1.0, ls=':',
+                label='|manipulation force| (ground truth)')
+    fx.set_ylabel('tool force [N]')
+    fx.set_xlabel('time [s]')
+    fx.legend(loc='lower center', bbox_to_anchor=(0.5, 1.0), fontsize=9, ncol=4,
+              frameon=False)
+
+
 def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
                   setup: DetectorSetup, path: str | Path, title: str = '') -> Path:
     """Draw the paper's Fig. 7 (``||tau_n||``) over Fig. 8 (``|tau_ext|`` per joint) to a PNG.
+
+    Below them the tool force estimate ``x_hat`` along each task direction (what the
+    projection removes), beside the ground truth's manipulation force when the bag has it.
 
     Args:
         recording: the recording.
@@ -178,9 +200,9 @@ def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
     out.parent.mkdir(parents=True, exist_ok=True)
     t = recording.t
     truth = recording.truth
-    fig, (ax, bx) = plt.subplots(2, 1, figsize=(12, 8), sharex=True,
-                                 gridspec_kw={'height_ratios': [1.15, 1.0]})
-    for axis in (ax, bx):
+    fig, (ax, bx, fx) = plt.subplots(3, 1, figsize=(12, 10.5), sharex=True,
+                                     gridspec_kw={'height_ratios': [1.15, 1.0, 0.8]})
+    for axis in (ax, bx, fx):
         _shade(axis, t, truth.collision, 'tab:red', 'collision (ground truth)')
         _shade(axis, t, truth.manipulation, 'tab:blue', 'manipulation (ground truth)')
     tn, norm = _envelope(t, np.asarray(result.norm), PLOT_POINTS)
@@ -205,10 +227,10 @@ def plot_analysis(recording: Recording, result: BatchResult, found: Analysis,
     for j, name in enumerate(recording.joint_names):
         bx.plot(tj, torque[:, j], lw=1.0, ls='-' if j < 3 else '--', label=name)
     bx.set_ylabel(r'$|\tau_{ext}|$ per joint [N·m]')
-    bx.set_xlabel('time [s]')
     bx.legend(loc='lower center', bbox_to_anchor=(0.5, 1.0), fontsize=9, ncol=8,
               frameon=False)
-    for axis in (ax, bx):
+    _draw_task_force(fx, t, result, truth.manipulation_force)
+    for axis in (ax, bx, fx):
         axis.grid(True, lw=0.4, alpha=0.6)
         axis.set_xlim(float(t[0]), float(t[-1]))
     fig.suptitle(title or _title(recording, found))
