@@ -16,8 +16,9 @@ process, three times:
   default worker environment and once without its ``MALLOC_TRIM_THRESHOLD_`` (the docs'
   advice: with it every large numpy array is mapped and unmapped again, system time);
 
-and, inside this script, two worker processes as ``--jobs 2`` starts them on Linux (forked)
-against two fresh interpreters with one BLAS thread each (as Dask's nanny starts workers).
+and, inside this script, two worker processes as ``--jobs 2`` starts them (fresh interpreters
+with one BLAS thread each, as Dask's nanny starts workers) against two forked ones that keep
+numpy's BLAS threads: why the workers get one.
 
 Each mode runs ``--repeat`` times (2; the two ``--jobs`` in turn), the fastest run kept (the
 machine is shared: the fastest run is the least disturbed), every wall time recorded. Wall
@@ -204,7 +205,6 @@ Figures = dict[str, dict[str, Any]]
 #: The dask config that unsets the nanny's MALLOC_TRIM_THRESHOLD_ for its workers (the docs'
 #: advice; the environment variable that does it for ``dask worker``).
 NO_MALLOC_TRIM = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None}
-ONE_BLAS_THREAD = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'}
 
 
 def keep_best(figures: Figures, mode: str, clock: Clock) -> None:
@@ -268,11 +268,11 @@ def run_modes(folder: Path, tables: Path,
 
 
 def blas_threads(bags: Sequence[Path]) -> tuple[Figures, dict[str, Rows]]:
-    """Time two worker processes of this process: forked, and fresh with one BLAS thread.
+    """Time two worker processes of this process: as ``--jobs 2`` starts them, and forked.
 
-    Forked ones (what ``--jobs 2`` starts on Linux) keep the modules and the BLAS threads
-    numpy started here; fresh interpreters with one BLAS thread each are how Dask's nanny
-    starts its workers. Returns the figures and the rows of each.
+    ``--jobs 2`` starts fresh interpreters with one BLAS thread each (as Dask's nanny starts
+    its workers); forked ones keep the modules and the BLAS threads numpy started here.
+    Returns the figures and the rows of each.
     """
     from nullspace_collision.bag_analysis import analysis_row
     from nullspace_collision.detector_setup import detector_setup
@@ -280,19 +280,14 @@ def blas_threads(bags: Sequence[Path]) -> tuple[Figures, dict[str, Rows]]:
 
     task = functools.partial(analysis_row, setup=detector_setup())
     names = [str(b) for b in bags]
-    with Clock() as forked:
-        forked_rows = [o.value for o in map_bags(task, names, jobs=2)]
-    saved = dict(os.environ)
-    os.environ.update(ONE_BLAS_THREAD)
-    try:
-        with Clock() as fresh, concurrent.futures.ProcessPoolExecutor(
-                max_workers=2, mp_context=multiprocessing.get_context('spawn')) as pool:
-            fresh_rows = list(pool.map(task, names))
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
-    return ({'forked': forked.figures, 'fresh_one_blas_thread': fresh.figures},
-            {'forked': forked_rows, 'fresh_one_blas_thread': fresh_rows})
+    with Clock() as fresh:
+        fresh_rows = [o.value for o in map_bags(task, names, jobs=2)]
+    with Clock() as forked, concurrent.futures.ProcessPoolExecutor(
+            max_workers=2, mp_context=multiprocessing.get_context('fork')) as pool:
+        forked_rows = list(pool.map(task, names))
+    return ({'fresh_one_blas_thread': fresh.figures, 'forked_default_blas_threads':
+             forked.figures},
+            {'fresh_one_blas_thread': fresh_rows, 'forked_default_blas_threads': forked_rows})
 
 
 def compare(rows: dict[str, Rows],

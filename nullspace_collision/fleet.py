@@ -16,10 +16,12 @@ so the figures do not depend on where it ran.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 import concurrent.futures
+import contextlib
 from dataclasses import dataclass
 import glob
+import multiprocessing
 import os
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,7 @@ from .exceptions import InvalidValue, NullspaceCollisionError
 from .progress import Progress
 
 __all__ = [
+    'WORKER_ENVIRON',
     'Outcome',
     'check_jobs',
     'default_jobs',
@@ -39,6 +42,16 @@ __all__ = [
 ]
 
 _GLOB = frozenset('*?[')
+
+#: The environment of the worker processes, set before they import numpy: one BLAS thread
+#: each, as Dask's nanny gives its workers (``distributed.nanny.pre-spawn-environ``). Two
+#: forked workers keep the BLAS threads numpy started in the parent, and their threads wait
+#: for work on the cores the other worker needs: over 20 bags of 5 minutes on 2 cores, two
+#: fresh workers with one BLAS thread each took 18.5 s and 36.3 s of CPU, two forked ones
+#: 22.6 s and 44.2 s (``bench/fleet.py``, ``two_workers_in_process``), the imports each fresh
+#: interpreter makes again included.
+WORKER_ENVIRON: Mapping[str, str] = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
+                                     'OPENBLAS_NUM_THREADS': '1'}
 
 
 # -- which bags --------------------------------------------------------------------------------
@@ -222,13 +235,13 @@ def _map_processes(function: Callable[..., Any], bags: Sequence[str], jobs: int,
                    done: Callable[[Outcome], Outcome]) -> dict[str, Outcome]:
     """Run the bags in ``jobs`` worker processes; return the outcomes by bag.
 
-    The platform's way of starting them: forked on Linux, with the modules already loaded.
-    Fresh interpreters with one BLAS thread each (as Dask's nanny starts its workers) were
-    slower, for the imports each makes again, and the BLAS threads numpy starts cost nothing
-    measurable here (``bench/fleet.py``, ``two_workers_in_process`` in its results).
+    The workers are fresh interpreters (``spawn``) with :data:`WORKER_ENVIRON`; as with any
+    such pool, a script that calls this needs the ``if __name__ == '__main__':`` guard.
     """
     results: dict[str, Outcome] = {}
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+    context = multiprocessing.get_context('spawn')
+    with _environ(WORKER_ENVIRON), concurrent.futures.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=context) as pool:
         futures = {pool.submit(run_guarded, function, bag): bag for bag in bags}
         for future in concurrent.futures.as_completed(futures):
             bag = futures[future]
@@ -240,3 +253,17 @@ def _map_processes(function: Callable[..., Any], bags: Sequence[str], jobs: int,
             results[bag] = done(outcome)
     return results
 
+
+@contextlib.contextmanager
+def _environ(values: Mapping[str, str]) -> Iterator[None]:
+    """Set environment variables for the block (for the processes it starts), then restore."""
+    saved = {key: os.environ.get(key) for key in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
