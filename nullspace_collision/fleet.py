@@ -47,8 +47,8 @@ _GLOB = frozenset('*?[')
 #: each, as Dask's nanny gives its workers (``distributed.nanny.pre-spawn-environ``). Two
 #: forked workers keep the BLAS threads numpy started in the parent, and their threads wait
 #: for work on the cores the other worker needs: over 20 bags of 5 minutes on 2 cores, two
-#: fresh workers with one BLAS thread each took 18.5 s and 36.3 s of CPU, two forked ones
-#: 22.6 s and 44.2 s (``bench/fleet.py``, ``two_workers_in_process``), the imports each fresh
+#: fresh workers with one BLAS thread each took 18.4 s and 36.4 s of CPU, two forked ones
+#: 19.9 s and 39.5 s (``bench/fleet.py``, ``two_workers_in_process``), the imports each fresh
 #: interpreter makes again included.
 WORKER_ENVIRON: Mapping[str, str] = {'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
                                      'OPENBLAS_NUM_THREADS': '1'}
