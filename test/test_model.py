@@ -385,8 +385,20 @@ def test_batches_keep_their_leading_shape() -> None:
     assert model.jacobian(q).shape == (2, 3, 6, 6)
     assert model.tcp_pose(q).shape == (2, 3, 4, 4)
     assert model.gravity(q).shape == (2, 3, 6)
-    assert np.array_equal(model.jacobian(q)[1, 2], model.jacobian(q[1, 2]))
+    # One sample is pinocchio's Jacobian at a TCP frame, a batch numpy's: equal to rounding.
+    np.testing.assert_allclose(model.jacobian(q)[1, 2], model.jacobian(q[1, 2]), rtol=0,
+                               atol=1e-12)
     assert np.array_equal(model.gravity(q)[0, 1], model.gravity(q[0, 1]))
+
+
+@pytest.mark.parametrize('name', ['xarm6', 'xarm6_tcp', 'xarm7'])
+def test_one_sample_jacobian_is_the_point_jacobian_at_the_tcp(name: str) -> None:
+    """The live step's Jacobian (a TCP frame) equals the offset-corrected frame Jacobian."""
+    model = robot(name)
+    for q in configurations(model, np.random.default_rng(5), 20):
+        np.testing.assert_allclose(
+            model.jacobian(q), model.point_jacobian(q[None], model.tip_frame,
+                                                    model.tcp_offset)[0], rtol=0, atol=1e-12)
 
 
 def test_model_keeps_read_only_copies() -> None:

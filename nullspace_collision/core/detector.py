@@ -36,6 +36,7 @@ largest gain seen in the collision-free run the threshold was calibrated on.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Literal
 
 import numpy as np
@@ -238,6 +239,7 @@ class DetectionPipeline:
         self._projector = self._check_projector(projector)
         self._gain_limit = GAIN_LIMIT_RANGE.check('gain_limit', gain_limit)
         self.n = model.n
+        self._one_shape = (model.n,)
         if observer is not None and observer.model.joint_names != model.joint_names:
             raise DimensionMismatch('observer', f'joints {model.joint_names}',
                                     observer.model.joint_names)
@@ -325,6 +327,11 @@ class DetectionPipeline:
     def _inputs(
         self, q: ArrayLike, dq: ArrayLike, effort: ArrayLike
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        qa, dqa, ea = (np.asarray(v, dtype=float) for v in (q, dq, effort))
+        if qa.shape == dqa.shape == ea.shape == self._one_shape and math.isfinite(
+                float(qa.sum() + dqa.sum() + ea.sum())):
+            return qa, dqa, ea  # the live step's case in one test (a sum is NaN or inf
+            # if an element is; an overflowing sum of finite values takes the path below)
         arrays = []
         shape = None
         for name, value in (('q', q), ('dq', dq), ('effort', effort)):
@@ -391,11 +398,16 @@ class DetectionPipeline:
             else:
                 raise DimensionMismatch('q', f'(T, {self.n}) or ({self.n},)', qa.shape)
         split = self._projector.decompose(self.task_jacobian(qa))
-        tau_n = (split.projector @ tau_ext[..., None])[..., 0]
-        norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
+        if qa.ndim == 1:  # matrix-vector products: 5 µs less per live step than the batch's
+            tau_n = split.projector @ tau_ext
+            norm = np.asarray(math.sqrt(float(tau_n @ tau_n)))
+            task_force = split.estimator @ tau_ext
+        else:
+            tau_n = (split.projector @ tau_ext[..., None])[..., 0]
+            norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
+            task_force = (split.estimator @ tau_ext[..., None])[..., 0]
         statistic = norm if self._projector.whitening is None else \
             self._projector.statistic(tau_n)
-        task_force = (split.estimator @ tau_ext[..., None])[..., 0]
         return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
                                 gain=np.asarray(split.gain), statistic=statistic,
                                 task_force=task_force), state

@@ -410,8 +410,8 @@ class NullSpaceProjector:
         except np.linalg.LinAlgError:
             return None
         a, b = jac_t.ravel(), inverse.ravel()
-        with np.errstate(over='ignore', invalid='ignore'):
-            estimate_condition = math.sqrt(float(a @ a) * float(b @ b))
+        # Python floats: a huge or NaN inverse gives inf or NaN here, never a warning.
+        estimate_condition = math.sqrt(float(a @ a) * float(b @ b))
         if not estimate_condition < FAST_INVERSE_MAX_CONDITION:
             return None
         assert self.directions is not None and self._estimate_rows is not None

@@ -113,11 +113,12 @@ class TaskForceChannel:
         #: (stamp [ns], |c| (m,)) of the samples within the window, oldest first.
         self._history: deque[tuple[int, FloatArray]] = deque()
         self._rate_on = bool(np.isfinite(self.max_rate).any())
+        self._enabled = self._rate_on or bool(np.isfinite(self.max_force).any())
 
     @property
     def enabled(self) -> bool:
-        """Whether any limit is set (else the channel never fires)."""
-        return bool(np.isfinite(self.max_force).any() or np.isfinite(self.max_rate).any())
+        """Whether any limit is set (else the channel never fires; kept, read every step)."""
+        return self._enabled
 
     def set_limits(self, max_force: ArrayLike, max_rate: ArrayLike) -> None:
         """Replace both limits (validated first: a bad value keeps the old ones)."""
@@ -125,6 +126,7 @@ class TaskForceChannel:
         rate = _limits('max_task_force_rate', max_rate, self.m)
         self.max_force, self.max_rate = force, rate
         self._rate_on = bool(np.isfinite(rate).any())
+        self._enabled = self._rate_on or bool(np.isfinite(force).any())
 
     def reset(self) -> None:
         """Forget the rate's history."""
