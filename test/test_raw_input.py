@@ -107,6 +107,32 @@ def test_a_bad_value_on_the_numpy_path_is_refused_as_rclpy_would() -> None:
     assert outcome(raw.read, serialize_message(far)) == outcome(plain.read, far)
 
 
+@pytest.mark.parametrize('bounded', [True, False])
+@pytest.mark.parametrize('field,joint,value', [
+    ('position', 0, math.inf), ('position', 2, 40.0), ('velocity', 5, 900.0),
+    ('velocity', 1, -math.inf), ('effort', 3, math.nan), ('effort', 0, -1e6),
+])
+def test_each_bad_value_on_the_numpy_path_gets_rclpys_error(field: str, joint: int,
+                                                             value: float,
+                                                             bounded: bool) -> None:
+    """One range test covers all values; a value outside it gets its field's own error.
+
+    Without bounds only non-finite values are refused, as :class:`JointStateReader` does.
+    """
+    plain, raw = readers()
+    if not bounded:
+        plain, raw = JointStateReader(ARM), RawJointStateReader(JointStateReader(ARM))
+    good = shapes()['arm']
+    raw.read(serialize_message(good))
+    values = {f: list(getattr(good, f)) for f in ('position', 'velocity', 'effort')}
+    values[field][joint] = value
+    bad = joint_state(ARM, stamp=20, frame_id='base', **values)
+    assert raw._matches(serialize_message(bad))
+    expected = outcome(plain.read, bad)
+    assert outcome(raw.read, serialize_message(bad))[:5] == expected[:5]
+    assert expected[0] == ('error' if bounded or not math.isfinite(value) else 'sample')
+
+
 def test_a_stream_of_one_layout_takes_the_numpy_path_and_keeps_stamps() -> None:
     """Stamps and values of each message of a stream are its own."""
     _, raw = readers()

@@ -470,6 +470,9 @@ class InputHeader:
     frame_id: str
 
 
+_FIELDS = ('position', 'velocity', 'effort')
+
+
 class RawJointStateReader:
     """Serialized JointStates to samples, with :class:`JointStateReader`'s checks.
 
@@ -490,8 +493,12 @@ class RawJointStateReader:
         self.reader = reader
         self._template = b''
         self._spans: tuple[tuple[int, int], ...] = ()
-        self._floats: tuple[tuple[int, int], ...] = ()
         self._index: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self._fields: tuple[int, ...] = ()  # 0 position, 1 velocity, 2 effort: those present
+        self._first = self._span = 0
+        self._take: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self._bounds_of: InputBounds | None = None
+        self._range: tuple[FloatArray, FloatArray] = (np.zeros(0), np.zeros(0))
         self._frame_id = ''
         # Build rosbags' type store now (0.3 s), not on the first message.
         joint_state_layout(serialize_message(JointState()))
@@ -524,17 +531,47 @@ class RawJointStateReader:
 
     def _fast(self, data: bytes) -> tuple[InputHeader, JointSample]:
         sec, nanosec = _STAMP.unpack_from(data, 4)
-        fields = []
-        for name, (offset, count) in zip(('position', 'velocity', 'effort'), self._floats,
-                                         strict=True):
-            if count == 0:
-                fields.append(None)
-                continue
-            raw = np.frombuffer(data, '<f8', count, offset)[self._index]
-            fields.append(self.reader.check(f'{name}', raw))
+        values = np.frombuffer(data, '<f8', self._span, self._first)[self._take]
+        if self.reader.bounds is not self._bounds_of:
+            self._range = self._ranges()
+        low, high = self._range
+        if not ((values >= low) & (values <= high)).all():
+            self._raise_for(values)  # one test for all; the field checks name what failed
+        n = self._index.size
+        parts = [values[k * n:(k + 1) * n] for k in range(len(self._fields))]
+        fields: list[FloatArray | None] = [None, None, None]
+        for slot, part in zip(self._fields, parts, strict=True):
+            fields[slot] = part
         stamp = Time(sec=sec, nanosec=nanosec)
         sample = JointSample(sec * 1_000_000_000 + nanosec, fields[0], fields[1], fields[2])
         return InputHeader(stamp, self._frame_id), sample
+
+    def _raise_for(self, values: FloatArray) -> None:
+        """Run the reader's checks field by field on values that failed the joint test."""
+        n = self._index.size
+        for k, slot in enumerate(self._fields):
+            self.reader.check(_FIELDS[slot], values[k * n:(k + 1) * n])
+        raise InvalidValue('joint_states', 'values outside the plausible range',
+                           'finite, plausible values')  # not reached: a check raises
+
+    def _ranges(self) -> tuple[FloatArray, FloatArray]:
+        """Return the lowest and highest value that passes the reader's checks, per value.
+
+        Finite everywhere (at most the largest float), so that infinities and NaN fail.
+        """
+        bounds = self.reader.bounds
+        n = self._index.size
+        big = np.finfo(float).max
+        if bounds is None:
+            per = [(np.full(n, -big), np.full(n, big))] * 3
+        else:
+            per = [(bounds.position_low, bounds.position_high),
+                   (-bounds.velocity_max, bounds.velocity_max),
+                   (-bounds.effort_max, bounds.effort_max)]
+        low = np.concatenate([per[slot][0] for slot in self._fields])
+        high = np.concatenate([per[slot][1] for slot in self._fields])
+        self._bounds_of = bounds
+        return np.maximum(low, -big), np.minimum(high, big)
 
     def _learn(self, data: bytes, msg: JointState) -> None:
         """Keep the layout of a message that was read in full (a fast path for its like)."""
@@ -547,8 +584,18 @@ class RawJointStateReader:
         n = len(msg.name)
         if layout is None or counts[0] != n or counts[2] != n or counts[1] not in (0, n):
             return  # empty positions or efforts, odd lengths: the full read says why
-        self._spans, self._floats = _without_padding(data, layout.floats), layout.floats
+        self._spans = _without_padding(data, layout.floats)
         self._index = self.reader.index(msg.name)
+        present = [(slot, offset) for slot, (offset, count) in enumerate(layout.floats)
+                   if count]
+        self._fields = tuple(slot for slot, _ in present)
+        # Every double lies at a multiple of 8 bytes from the first (CDR alignment), so one
+        # frombuffer over the three arrays and one index take the configured joints of all.
+        self._first = present[0][1]
+        self._take = np.concatenate([(offset - self._first) // 8 + self._index
+                                     for _, offset in present])
+        self._span = int(self._take.max()) + 1
+        self._range = self._ranges()
         self._frame_id = msg.header.frame_id
         self._template = bytes(data)
 
