@@ -7,8 +7,12 @@ loopback. This script publishes ``joint_states`` at ``--rate`` (1 kHz) from a wi
 simulated xArm 6's U cycle at that rate, looped with stamps that keep increasing, like the
 xarm_ros2 driver would (reliable, depth 10), and meanwhile:
 
-* samples the detector's resident set size (``VmRSS`` of ``/proc/<pid>/status``) and CPU time
-  (``/proc/<pid>/stat``) every ``--sample-every`` seconds;
+* runs ``bench/relay_node.py`` (a bare rclpy relay: subscribe ``joint_states``, republish it)
+  on the same stream beside the detector, its output subscribed by this script as the
+  detector's are, so that the detector's CPU has a floor to be compared with (``--no-relay``
+  leaves it out);
+* samples the detector's resident set size (``VmRSS`` of ``/proc/<pid>/status``) and the CPU
+  time of both nodes (``/proc/<pid>/stat``) every ``--sample-every`` seconds;
 * counts the detector's ``~/null_space_torque_norm`` outputs, and keeps its last
   ``/diagnostics`` (messages received, processed, invalid, lost by sequence gaps...).
 
@@ -18,7 +22,8 @@ After a warm-up (10 s; discovery and first allocations) it reports:
   sequence-gap counter must agree), and invalid ones — the target is 0;
 * memory: the RSS growth from the end of the warm-up to the end, and the least-squares slope
   [MB/min] — the target is a growth under 5 MB;
-* CPU: the detector's CPU time over the wall time (share of one core), and this script's;
+* CPU: the detector's and the relay's CPU time over the wall time (share of one core), their
+  ratio (the target is at most 1.0), and this script's;
 * the machine's load average at the start and the end (the machine may be shared).
 
 Writes ``bench/results/soak.json`` (or ``--out``); exit code 1 when a target is missed.
@@ -44,6 +49,8 @@ import numpy as np
 
 NAME = 'soak'
 GROWTH_LIMIT_MB = 5.0
+#: Target: the detector's CPU at most this times the bare relay's on the same stream.
+CPU_RATIO_LIMIT = 1.0
 DISCOVERY_TIMEOUT = 60.0
 DETECTOR_PREFIX = '/detector'
 
@@ -82,7 +89,7 @@ class Watcher:
         domain: the ROS domain.
     """
 
-    def __init__(self, domain: int) -> None:
+    def __init__(self, domain: int, relay: bool) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
@@ -97,6 +104,8 @@ class Watcher:
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.node.create_publisher(JointState, 'joint_states', reliable)
         self.outputs = 0
+        self.relayed = 0
+        self.readers = 2 if relay else 1
         self.diagnostics: dict[str, str] = {}
         self.diagnostic_count = 0
         self.level = b'\x00'
@@ -111,6 +120,9 @@ class Watcher:
                                           self._on_norm, deep),
             self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10),
         ]
+        if relay:  # taken raw: counting it must not cost this script a JointState decode
+            self.subs.append(self.node.create_subscription(
+                JointState, '/relay/joint_states', self._on_relayed, deep, raw=True))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -124,6 +136,9 @@ class Watcher:
 
     def _on_norm(self, msg: Any) -> None:
         self.outputs += 1
+
+    def _on_relayed(self, msg: bytes) -> None:
+        self.relayed += 1
 
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
@@ -141,11 +156,11 @@ class Watcher:
     def wait_connected(self, timeout: float) -> None:
         """Wait until the detector and this node see each other, both ways."""
         end = time.monotonic() + timeout
-        while not (self.pub.get_subscription_count() > 0
+        while not (self.pub.get_subscription_count() >= self.readers
                    and all(s.get_publisher_count() > 0 for s in self.subs)
                    and self.diagnostic_count > 0):
             if time.monotonic() > end:
-                raise RuntimeError(f'the detector did not appear within {timeout:g} s')
+                raise RuntimeError(f'the nodes did not appear within {timeout:g} s')
             time.sleep(0.05)
 
     def close(self) -> None:
@@ -180,14 +195,19 @@ def detector_params(folder: Path, threshold: float) -> tuple[Path, float]:
 
 
 def stream(watcher: Watcher, messages: list[Any], rate_hz: float, duration: float,
-           pid: int, sample_every: float) -> dict[str, Any]:
-    """Publish for ``duration`` seconds at ``rate_hz``; sample the detector; return the record."""
+           pid: int, sample_every: float, relay_pid: int | None) -> dict[str, Any]:
+    """Publish for ``duration`` seconds at ``rate_hz``; sample the nodes; return the record."""
     from nullspace_collision.nodes.conversions import ns_to_stamp
 
     period_ns = round(1e9 / rate_hz)
     total = round(duration * rate_hz)
     stamp0 = time.time_ns()
-    samples: list[tuple[float, int, float]] = []
+    samples: list[tuple[float, int, float, float]] = []
+
+    def sample(now: float) -> None:
+        relay_cpu = cpu_seconds(relay_pid) if relay_pid is not None else float('nan')
+        samples.append((now - start, rss_bytes(pid), cpu_seconds(pid), relay_cpu))
+
     start = time.perf_counter()
     next_sample = start
     lateness = np.zeros(total)
@@ -202,10 +222,10 @@ def stream(watcher: Watcher, messages: list[Any], rate_hz: float, duration: floa
         msg.header.stamp = ns_to_stamp(stamp0 + k * period_ns)
         watcher.pub.publish(msg)
         if now >= next_sample:
-            samples.append((now - start, rss_bytes(pid), cpu_seconds(pid)))
+            sample(now)
             next_sample += sample_every
     end = time.perf_counter()
-    samples.append((end - start, rss_bytes(pid), cpu_seconds(pid)))
+    sample(end)
     return {'published': total, 'wall_s': end - start, 'samples': samples,
             'lateness_s': lateness}
 
@@ -213,11 +233,12 @@ def stream(watcher: Watcher, messages: list[Any], rate_hz: float, duration: floa
 def summarise(record: dict[str, Any], watcher: Watcher, warmup: float, own_cpu: float,
               stale_timeout: float) -> dict[str, Any]:
     """Return the figures of a run (see the module docstring)."""
-    t, rss, cpu = (np.array(col, dtype=float) for col in zip(*record['samples'], strict=True))
+    t, rss, cpu, relay_cpu = (np.array(col, dtype=float)
+                              for col in zip(*record['samples'], strict=True))
     after = t >= warmup
     if after.sum() < 2:
         after = np.ones_like(t, dtype=bool)
-    t_w, rss_w, cpu_w = t[after], rss[after], cpu[after]
+    t_w, rss_w, cpu_w, relay_w = t[after], rss[after], cpu[after], relay_cpu[after]
     growth_mb = float(rss_w[-1] - rss_w[0]) / 1e6
     slope = float(np.polyfit(t_w / 60.0, rss_w / 1e6, 1)[0]) if t_w.size >= 3 else 0.0
     span = float(t_w[-1] - t_w[0]) or float('nan')
@@ -225,6 +246,8 @@ def summarise(record: dict[str, Any], watcher: Watcher, warmup: float, own_cpu: 
     received = int(d.get('messages received', -1))
     published = int(record['published'])
     lateness = record['lateness_s']
+    detector_share = float(cpu_w[-1] - cpu_w[0]) / span
+    relay_share = float(relay_w[-1] - relay_w[0]) / span
     return {
         'published': published,
         'rate_hz_achieved': round(published / record['wall_s'], 2),
@@ -251,6 +274,7 @@ def summarise(record: dict[str, Any], watcher: Watcher, warmup: float, own_cpu: 
             'first_problems_while_streaming': watcher.stream_problems,
         },
         'outputs_received_by_soak': watcher.outputs,
+        'relayed_received_by_soak': watcher.relayed,
         'memory': {
             'rss_start_mb': round(float(rss[0]) / 1e6, 2),
             'rss_after_warmup_mb': round(float(rss_w[0]) / 1e6, 2),
@@ -262,7 +286,11 @@ def summarise(record: dict[str, Any], watcher: Watcher, warmup: float, own_cpu: 
                             for a, b in zip(t, rss, strict=True)],
         },
         'cpu': {
-            'detector_share_of_one_core': round(float(cpu_w[-1] - cpu_w[0]) / span, 4),
+            'detector_share_of_one_core': round(detector_share, 4),
+            'relay_share_of_one_core': (round(relay_share, 4)
+                                        if np.isfinite(relay_share) else None),
+            'detector_over_relay': (round(detector_share / relay_share, 3)
+                                    if np.isfinite(relay_share) and relay_share else None),
             'soak_script_share_of_one_core': round(own_cpu / record['wall_s'], 4),
         },
     }
@@ -277,6 +305,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--threshold', type=float, default=7.2, help='detector threshold [N·m]')
     parser.add_argument('--sample-every', type=float, default=None,
                         help='RSS/CPU sampling period [s] (default 5, quick 0.5)')
+    parser.add_argument('--no-relay', action='store_true',
+                        help='leave out the bare relay that gives the CPU its floor')
     parser.add_argument('--out', help=f'result file (default bench/results/{NAME}.json)')
     args = parser.parse_args(argv)
     duration = 5.0 if args.quick else args.minutes * 60.0
@@ -298,14 +328,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         proc = Child('detector', [sys.executable, '-m', 'nullspace_collision.nodes.detector_node',
                                   '--ros-args', '--params-file', str(params)],
                      env, folder / 'detector.log')
-        watcher = Watcher(lease.domain_id)
+        relay = None if args.no_relay else Child(
+            'relay', [sys.executable, str(Path(__file__).with_name('relay_node.py'))],
+            env, folder / 'relay.log')
+        watcher = Watcher(lease.domain_id, relay is not None)
         try:
             watcher.wait_connected(DISCOVERY_TIMEOUT)
             print(f'streaming {duration:g} s at {args.rate:g} Hz to detector pid {proc.pid} '
                   f'(domain {lease.domain_id}, load {load_before}) ...', flush=True)
             cpu0 = own_cpu_seconds()
             watcher.streaming = True
-            record = stream(watcher, messages, args.rate, duration, proc.pid, sample_every)
+            record = stream(watcher, messages, args.rate, duration, proc.pid, sample_every,
+                            None if relay is None else relay.pid)
             watcher.streaming = False
             own_cpu = own_cpu_seconds() - cpu0
             seen = watcher.diagnostic_count
@@ -317,6 +351,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         finally:
             watcher.close()
             exit_code = proc.stop()
+            if relay is not None:
+                relay.stop()
             detector_log = proc.output()
             lease.release()
     det, mem = figures['detector'], figures['memory']
@@ -326,6 +362,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         'growth_under_5_mb': mem['growth_after_warmup_mb'] < GROWTH_LIMIT_MB,
         'detector_exit_clean': exit_code == 0,
     }
+    ratio = figures['cpu']['detector_over_relay']
+    if ratio is not None:
+        targets['cpu_at_most_relay'] = ratio <= CPU_RATIO_LIMIT
+        targets['relay_no_drops'] = figures['relayed_received_by_soak'] == figures['published']
     payload: dict[str, Any] = {
         'description': ('detector node soak: joint_states at a fixed rate from a looped window '
                         'of the simulated U cycle; drops from the detector\'s own counts, RSS '
@@ -340,16 +380,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         'load_average': {'before': load_before, 'after': load_average()},
         **figures,
         'detector_exit_code': exit_code,
-        'targets': {'drops': 0, 'growth_mb_max': GROWTH_LIMIT_MB, 'met': targets},
+        'targets': {'drops': 0, 'growth_mb_max': GROWTH_LIMIT_MB,
+                    'cpu_over_relay_max': CPU_RATIO_LIMIT, 'met': targets},
     }
     if not all(targets.values()):
         payload['detector_log_tail'] = detector_log[-2000:]
     print_table(['published', 'received', 'lost (gaps)', 'invalid', 'outputs seen',
-                 'RSS growth [MB]', 'slope [MB/min]', 'CPU [core]'],
+                 'RSS growth [MB]', 'slope [MB/min]', 'CPU [core]', 'relay CPU [core]'],
                 [[figures['published'], det['received'], det['lost_sequence_gaps'],
                   det['invalid'], figures['outputs_received_by_soak'],
                   mem['growth_after_warmup_mb'], mem['slope_mb_per_min'],
-                  figures['cpu']['detector_share_of_one_core']]])
+                  figures['cpu']['detector_share_of_one_core'],
+                  figures['cpu']['relay_share_of_one_core']]])
     late = figures['publish_lateness_ms']
     print(f"processing p50 {det['processing_p50_us']} µs, p99 {det['processing_p99_us']} µs; "
           f"publish lateness p99 {late['p99']} ms, max {late['max']} ms "
