@@ -13,12 +13,14 @@ subscribe to that same stream at the same time:
 
 Latency is the DDS reception time in the bench process (rmw ``received_timestamp``,
 CLOCK_REALTIME) minus the publish time (``time.time_ns()`` just before ``publish``, same
-process, same clock): the receiving executor's own delay is not counted. A Bool carries no
-sequence number, so each ``~/collision`` is matched to its input through the
-``~/null_space_torque`` (which carries the input's ``frame_id``) published right after it
-(:func:`pair_flags`). Dropped = published sequence numbers whose output never came back.
-Everything stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a ROS domain
-of this run's own (a file lock shared with the tests). Writes ``bench/results/latency.json``.
+process, same clock): the receiving executor's own delay is not counted. The detector's side
+is ``~/collision_stamped`` (diagnostic_msgs/DiagnosticArray), the decision published with
+its input's header. Each input's stamp is its publish time, unique, so the stamp tells which
+input an output answers; ``frame_id`` stays the same, as a driver's does (the detector's
+fast path for a stream of one layout). Dropped = published inputs whose output never came
+back. Everything stays on loopback
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a ROS domain of this run's own (a file lock
+shared with the tests). Writes ``bench/results/latency.json``.
 
 Run: ``.venv/bin/python bench/latency.py`` (``--quick``: 3 s per rate).
 """
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-import inspect
 import os
 from pathlib import Path
 import sys
@@ -77,7 +78,6 @@ class Bench:
         from rclpy.node import Node
         from rclpy.qos import QoSProfile
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Bool
 
         self.node = Node('latency_bench', context=context)
         self.executor = SingleThreadedExecutor(context=context)
@@ -85,38 +85,37 @@ class Bench:
         deep = QoSProfile(depth=5000)
         self.publisher = self.node.create_publisher(JointState, 'joint_states', 10)
         self.relay: list[tuple[int, int]] = []
-        self.flags: list[tuple[int, int, int]] = []
-        self.torques: list[tuple[int, int, int, int]] = []
+        self.decisions: list[tuple[int, int]] = []
         self.diagnostics: dict[str, str] = {}
         # Callbacks that take (msg, info) get the rmw message info (rclpy >= Iron).
         self.subscriptions = [
             self.node.create_subscription(JointState, '/relay/joint_states', self._on_relay,
                                           deep),
-            self.node.create_subscription(Bool, '/detector/collision', self._on_flag, deep),
-            self.node.create_subscription(JointState, '/detector/null_space_torque',
-                                          self._on_torque, deep),
+            self.node.create_subscription(DiagnosticArray, '/detector/collision_stamped',
+                                          self._on_decision, deep),
         ]
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       10)
         self.msg = JointState()
         self.msg.name = [f'joint{i}' for i in range(1, 7)]
+        self.msg.header.frame_id = 'base'
         self.q = samples.q.tolist()
         self.dq = samples.dq.tolist()
         self.effort = samples.effort.tolist()
         self.sent: dict[int, int] = {}
+        self.seq_of: dict[int, int] = {}
         self.seq = 0
 
     # -- receivers (DDS reception time, from the message info) -------------------------------
+    def _seq(self, stamp: Any) -> int:
+        return self.seq_of.get(stamp.sec * 1_000_000_000 + stamp.nanosec, -1)
+
     def _on_relay(self, msg: Any, info: dict[str, Any]) -> None:
-        self.relay.append((int(msg.header.frame_id), info['received_timestamp']))
+        self.relay.append((self._seq(msg.header.stamp), info['received_timestamp']))
 
-    def _on_flag(self, msg: Any, info: dict[str, Any]) -> None:
-        self.flags.append((info['publication_sequence_number'], info['source_timestamp'],
-                           info['received_timestamp']))
-
-    def _on_torque(self, msg: Any, info: dict[str, Any]) -> None:
-        self.torques.append((int(msg.header.frame_id), info['publication_sequence_number'],
-                             info['source_timestamp'], info['received_timestamp']))
+    def _on_decision(self, msg: Any, info: dict[str, Any]) -> None:
+        if msg.header.frame_id:  # '' : a fail-safe decision with no sample
+            self.decisions.append((self._seq(msg.header.stamp), info['received_timestamp']))
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -153,9 +152,9 @@ class Bench:
         msg.velocity = self.dq[k]
         msg.effort = self.effort[k]
         seq = self.seq
-        msg.header.frame_id = str(seq)
         wall = time.time_ns()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(wall, 1_000_000_000)
+        self.seq_of[wall] = seq
         self.publisher.publish(msg)
         self.sent[seq] = wall
         self.seq += 1
@@ -189,118 +188,17 @@ class Bench:
     def score(self, seqs: range) -> dict[str, Any]:
         """Return latency and drops of both paths for the sequence numbers ``seqs``.
 
-        Relay: latency and drops by sequence number. Detector: drops are the inputs of the
-        stream minus the ``~/collision`` messages published from its first input to its last
-        answered one; latency is measured on the Bools :func:`pair_flags` can tie to their
-        input (``latency_coverage`` says how many).
+        Both by input number: the relay's copy of the input, the detector's stamped
+        decision on it (a fail-safe one counts: it is that input's answer).
         """
         low, high = seqs.start, seqs.stop
-        relay = {s: t for s, t in self.relay if low <= s < high}
-        mapped, unmapped = pair_flags(self.flags, self.torques, self.sent)
-        flag_of = {s: t for s, t in mapped.items() if low <= s < high}
         out: dict[str, Any] = {'published': len(seqs)}
-        for label, got in (('relay', relay), ('detector', flag_of)):
+        for label, pairs in (('relay', self.relay), ('detector', self.decisions)):
+            got = {s: t for s, t in pairs if low <= s < high}
             lat = np.array([(got[s] - self.sent[s]) / 1000.0 for s in seqs if s in got])
             out[label] = {**percentiles(lat), 'received': int(lat.size),
                           'dropped': len(seqs) - int(lat.size)}
-        detector = out['detector']
-        source_of = {received: src for _, src, received in self.flags}
-        answered = [source_of[t] for t in flag_of.values()]
-        first = self.sent[low]
-        last = max(answered) if answered else first
-        in_window = sum(1 for _, src, _ in self.flags if first <= src <= last)
-        detector['latency_measured'] = detector.pop('received')
-        detector['latency_coverage'] = round(detector['latency_measured'] / len(seqs), 4)
-        detector['collision_received'] = in_window
-        detector['dropped'] = max(0, len(seqs) - in_window)
-        detector['null_space_torque_received'] = sum(
-            1 for s, *_ in self.torques if low <= s < high)
-        detector['flags_unmapped_total'] = unmapped
         return out
-
-
-def pair_flags(flags: Sequence[tuple[int, int, int]],
-               torques: Sequence[tuple[int, int, int, int]],
-               sent: dict[int, int] | None = None) -> tuple[dict[int, int], int]:
-    """Return the reception time of each input's ``~/collision`` Bool, by input sequence number.
-
-    The detector publishes, per valid input, the Bool, the norm, ``~/null_space_torque``
-    (which carries the input's number ``s`` in ``frame_id``) and ``~/external_torque``, in
-    that order; fail-safe Bools come alone. With ``b`` and ``t`` the Bool's and the
-    torque's publication sequence numbers, ``c = s - b`` is constant until a fail-safe Bool
-    or a lost input changes it, and ``d = b - t`` until a fail-safe Bool does; a Bool
-    directly followed (by source timestamp) by a torque gives both. A Bool between two such
-    pairs that agree on ``c`` and ``d`` is input ``b + c``; where they disagree (a fail-safe
-    Bool or a lost input in between, or a pair made wrong by lost messages), only the
-    Bool's own torque, received right after it, can confirm which. With ``sent``, a Bool
-    published before its input was is not that input's.
-
-    Args:
-        flags: ``(publication sequence number, source ns, reception ns)`` per Bool.
-        torques: ``(input number, publication sequence number, source ns, reception ns)``
-            per ``~/null_space_torque``.
-        sent: input number -> publish time [ns] (the same clock as the source stamps).
-
-    Returns:
-        Input number -> Bool reception time [ns], and the number of Bools not mapped
-        (fail-safe Bools, or Bools whose input cannot be told).
-    """
-    if not flags or not torques:
-        return {}, len(flags)
-    seq_of = {t: s for s, t, _, _ in torques}
-    events = sorted([(src, 0, b) for b, src, _ in flags]
-                    + [(src, 1, t) for _, t, src, _ in torques])
-    candidates = [(events[k - 1][2], seq_of[events[k][2]] - events[k - 1][2],
-                   events[k - 1][2] - events[k][2], events[k][0] - events[k - 1][0])
-                  for k in range(1, len(events))
-                  if events[k][1] == 1 and events[k - 1][1] == 0]
-    if not candidates:
-        return {}, len(flags)
-    # A Bool's own torque follows it within a few publishes; a pair much further apart may
-    # be a Bool whose torque was lost, then the next sample's torque (its Bool lost too).
-    gap = float(np.median([g for *_, g in candidates]))
-    pairs = sorted((b, c, d) for b, c, d, g in candidates if g <= 3.0 * gap)
-    pair_b = np.array([b for b, _, _ in pairs])
-    pair_c = np.array([c for _, c, _ in pairs])
-    pair_d = np.array([d for _, _, d in pairs])
-    torque_src = {s: src for s, _, src, _ in torques}
-    flag_src = np.sort(np.array([src for _, src, _ in flags]))
-
-    def confirmed(seq: int, src: int) -> bool:
-        """Return whether input ``seq``'s torque came right after this Bool."""
-        after = torque_src.get(seq)
-        if after is None or after <= src:
-            return False
-        between = np.searchsorted(flag_src, after) - np.searchsorted(flag_src, src,
-                                                                     side='right')
-        return bool(between == 0)
-
-    best: dict[int, tuple[int, int]] = {}
-    unmapped = 0
-    for b, src, received in flags:
-        i = int(np.searchsorted(pair_b, b))
-        seq = None
-        if i < pair_b.size and pair_b[i] == b:
-            seq = b + int(pair_c[i])
-        elif (0 < i < pair_b.size and pair_c[i - 1] == pair_c[i]
-              and pair_d[i - 1] == pair_d[i]):
-            seq = b + int(pair_c[i])
-        else:
-            sides = {int(pair_c[k]) for k in (i - 1, i) if 0 <= k < pair_b.size}
-            found = [b + c for c in sides if confirmed(b + c, src)]
-            seq = found[0] if len(found) == 1 else None
-        if seq is not None and sent is not None and not src > sent.get(seq, src):
-            seq = None  # published before its input: a fail-safe Bool or a wrong offset
-        if seq is None:
-            unmapped += 1
-            continue
-        # Should a fail-safe Bool land on a sample, the sample's own Bool is the later one.
-        if seq in best:
-            unmapped += 1
-            if best[seq][0] > src:
-                continue
-        best[seq] = (src, received)
-    return {seq: received for seq, (_, received) in best.items()}, unmapped
 
 
 def start_nodes(env: dict[str, str], params: Path, logs: Path) -> list[Child]:
@@ -374,14 +272,16 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
 
     A :class:`~nullspace_collision.nodes.detector_node.DetectorNode` on a private context
     and domain gets ``count`` messages through its subscription's callback, one at a time
-    (no backlog). Returns the callback's cost per message and the cumulative cost of its
-    parts [µs]: reading the message, the pipeline step, and the four publishes.
+    (no backlog), serialized as the node's raw subscription takes them. Returns the
+    callback's cost per message and the cumulative cost of its parts [µs]: reading the
+    message, the pipeline step, and the publishes.
     """
     import cProfile
     import pstats
 
     import rclpy
     from rclpy.context import Context
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     from nullspace_collision.config import build_pipeline
@@ -394,12 +294,11 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
         config = identified_config(threshold=threshold)
         node = DetectorNode(config, build_pipeline(config), context=context)
         callback = node.subscription.callback
-        with_info = len(inspect.signature(callback).parameters) >= 2
         stamp = time.time_ns()
         serial = 0
 
-        def deliver(k: int) -> None:
-            """Call the callback as the executor would, with a fresh message ``k``."""
+        def message(k: int) -> bytes:
+            """Return input ``k`` serialized, as the node's raw subscription takes it."""
             nonlocal serial
             serial += 1
             msg = JointState()
@@ -407,31 +306,33 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
             msg.position = samples.q[k % len(samples.q)].tolist()
             msg.velocity = samples.dq[k % len(samples.q)].tolist()
             msg.effort = samples.effort[k % len(samples.q)].tolist()
-            msg.header.frame_id = str(serial)
+            msg.header.frame_id = 'base'
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
                 stamp + serial * 1_000_000, 1_000_000_000)
-            if with_info:
-                now = time.time_ns()
-                callback(msg, {'publication_sequence_number': serial, 'source_timestamp': now,
-                               'received_timestamp': now, 'reception_sequence_number': None})
-            else:
-                callback(msg)
+            return serialize_message(msg)
+
+        def info() -> dict[str, Any]:
+            now = time.time_ns()
+            return {'publication_sequence_number': serial, 'source_timestamp': now,
+                    'received_timestamp': now, 'reception_sequence_number': None}
 
         for k in range(200):
-            deliver(k)
+            callback(message(k), info())
         clock = time.perf_counter_ns
         plain = np.empty(count)
         for k in range(count):
+            data, meta = message(k), info()
             start = clock()
-            deliver(k)
+            callback(data, meta)
             plain[k] = (clock() - start) / 1000.0
+        inputs = [(message(k), info()) for k in range(count)]
         profiler = cProfile.Profile()
         profiler.enable()
-        for k in range(count):
-            deliver(k)
+        for data, meta in inputs:
+            callback(data, meta)
         profiler.disable()
         stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
-        parts = {'read (JointStateReader.read)': ('conversions.py', ('read',)),
+        parts = {'read (RawJointStateReader.read)': ('conversions.py', ('read',)),
                  'pipeline (DetectionPipeline.step/process)': ('core/detector.py',
                                                                ('step', 'process')),
                  'publish (rclpy Publisher.publish)': ('rclpy/publisher.py', ('publish',))}
@@ -440,7 +341,7 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
             total = sum(v[3] for k, v in stats.items()
                         if k[0].endswith(file) and k[2] in names)
             cumulative[label] = round(total / count * 1e6, 1)
-        cumulative['everything (profiled, incl. building the message)'] = round(
+        cumulative['everything (profiled)'] = round(
             sum(v[2] for v in stats.values()) / count * 1e6, 1)
         errors = node.counts if hasattr(node, 'counts') else {}
         top = sorted(stats.items(), key=lambda item: item[1][2], reverse=True)[:12]
@@ -485,18 +386,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     for rate, r in results['rates'].items():
         for label in ('relay', 'detector'):
             v = r[label]
-            got = v['received'] if label == 'relay' else v['collision_received']
-            rows.append([rate, label, v['p50_us'], v['p99_us'], v['max_us'], got,
+            rows.append([rate, label, v['p50_us'], v['p99_us'], v['max_us'], v['received'],
                          v['dropped'], r['p99_ratio'] if label == 'detector' else ''])
     print()
     print_table(['rate [Hz]', 'path', 'p50 [µs]', 'p99 [µs]', 'max [µs]', 'received',
                  'dropped', 'p99 / relay p99'], rows)
     for rate, r in results['rates'].items():
-        v = r['detector']
-        print(f"{rate} Hz: detector latency measured on {v['latency_measured']} flags "
-              f"({100 * v['latency_coverage']:.1f} %); ~/null_space_torque received "
-              f"{v['null_space_torque_received']}/{r['published']}; publish lateness p99 "
-              f"{r['publish_lateness']['p99_us']} µs")
+        print(f"{rate} Hz: publish lateness p99 {r['publish_lateness']['p99_us']} µs")
     verdict = {}
     for rate, r in results['rates'].items():
         ratio = r['p99_ratio']
@@ -506,10 +402,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             'detector_dropped': r['detector']['dropped'],
         }
     payload: dict[str, Any] = {
-        'description': ('detector node input-to-flag latency (JointState publish -> '
-                        '~/collision reception) against a bare relay, both subscribed to the '
-                        'same stream at the same time; DDS reception timestamps in the bench '
-                        'process; loopback only.'),
+        'description': ('detector node input-to-decision latency (JointState publish -> '
+                        '~/collision_stamped reception) against a bare relay, both '
+                        'subscribed to the same stream at the same time; DDS reception '
+                        'timestamps in the bench process; loopback only.'),
         'quick': args.quick,
         'duration_s_per_rate': duration,
         'target': {'p99_ratio_max': TARGET_RATIO, 'drops_at_1khz': 0},

@@ -109,70 +109,11 @@ def test_latency_quick(tmp_path: Path) -> None:
         relay, detector = result['relay'], result['detector']
         assert relay['received'] > 0
         assert relay['received'] + relay['dropped'] == result['published']
-        assert detector['collision_received'] > 0
-        assert detector['collision_received'] + detector['dropped'] >= result['published']
-        assert 0 < detector['latency_measured'] <= result['published']
+        assert detector['received'] > 0
+        assert detector['received'] + detector['dropped'] == result['published']
         for measured in (relay, detector):
             assert measured['p50_us'] <= measured['p99_us'] <= measured['max_us']
     assert data['exit_codes'] == {'detector': 0, 'relay': 0}
-
-
-def _latency_module() -> Any:
-    """Import bench/latency.py (a script, not a package module)."""
-    import importlib.util
-
-    sys.path.insert(0, str(BENCH))
-    try:
-        spec = importlib.util.spec_from_file_location('bench_latency', BENCH / 'latency.py')
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCH))
-    return module
-
-
-@pytest.mark.parametrize('seed', range(5))
-def test_pair_flags_recovers_each_bool_despite_losses(seed: int) -> None:
-    """Received Bools map to their own inputs despite lost messages and fail-safe Bools."""
-    import numpy as np
-
-    pair_flags = _latency_module().pair_flags
-    rng = np.random.default_rng(seed)
-    flags, torques, truth, processed, sent = [], [], {}, set(), {}
-    b = t = 0
-    clock = 1_000_000
-    for seq in range(500):
-        if rng.random() < 0.03:  # the input stream stalls: fail-safe Bool(s) while stale
-            clock += 1000
-            if rng.random() < 0.8:
-                flags.append((b, clock, clock + 7))
-            b += 1
-        clock += 50
-        sent[seq] = clock
-        if rng.random() < 0.05:  # the detector never saw this input
-            continue
-        processed.add(seq)
-        clock += 100
-        received = clock + int(rng.integers(50, 5000))
-        if rng.random() < 0.9:
-            flags.append((b, clock, received))
-            truth[seq] = received
-        b += 1
-        clock += 20
-        if rng.random() < 0.8:
-            torques.append((seq, t, clock, clock + 60))
-        t += 1
-    order = rng.permutation(len(flags))
-    mapped, _ = pair_flags([flags[i] for i in order], torques, sent)
-    assert len(truth) > 300
-    for seq, received in truth.items():
-        if seq in mapped:
-            assert mapped[seq] == received, seq
-    # A fail-safe Bool may stand in for a sample whose own Bool and torque were both lost,
-    # never for an input the detector did not process.
-    assert set(mapped) <= processed
-    assert len(set(mapped) & set(truth)) >= 0.8 * len(truth)
 
 
 def test_contact_quick(tmp_path: Path) -> None:

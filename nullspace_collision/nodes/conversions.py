@@ -481,9 +481,11 @@ class RawJointStateReader:
     with numpy at the offsets :func:`~nullspace_collision.bag.cdr.joint_state_layout` found
     for it, and its values go through the same checks; any other message is deserialised by
     rclpy and read by :class:`JointStateReader`, so a bad message gets the same error either
-    way. A 7-joint JointState with the plausibility checks: 62 µs on the numpy path against
-    116 µs for rclpy's deserialisation and :meth:`JointStateReader.read` (best of 3 x 20,000
-    calls, 2-core VM at a load average of 4; the deserialisation alone is 26 µs of it).
+    way. The configured joints of the three arrays are one slice of the bytes and pass one
+    range test (the field's own check runs only to name a failure). A 6-joint JointState
+    with the plausibility checks: 14 µs on the numpy path against 52 µs for rclpy's
+    deserialisation and :meth:`JointStateReader.read` (median of 9 x 5,000 calls, one
+    process, 2-core VM; one field at a time, the numpy path took 31 µs).
 
     Args:
         reader: the checks and the joints to read.
