@@ -370,12 +370,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--threshold', type=float, default=2.0,
                         help="detector threshold [N·m] (about the identified calibration's)")
     parser.add_argument('--out', help='result file (default bench/results/latency.json)')
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='measure every rate this many times (each run its own nodes); '
+                        'the verdict counts the runs that met the target')
     parser.add_argument('--no-profile', action='store_true',
                         help="skip the in-process profile of the detector's callback")
     args = parser.parse_args(argv)
     duration = 3.0 if args.quick else args.duration
     load_before = load_average()
-    results = measure(args.rates, duration, args.threshold)
+    runs = []
+    for k in range(max(1, args.repeat)):
+        if args.repeat > 1:
+            print(f'run {k + 1} of {args.repeat}', flush=True)
+        runs.append(measure(args.rates, duration, args.threshold))
+    results = runs[-1]
     if not args.no_profile:
         from nullspace_collision.sim import Simulator
 
@@ -394,12 +402,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     for rate, r in results['rates'].items():
         print(f"{rate} Hz: publish lateness p99 {r['publish_lateness']['p99_us']} µs")
     verdict = {}
-    for rate, r in results['rates'].items():
-        ratio = r['p99_ratio']
+    for rate in results['rates']:
+        ratios = [run['rates'][rate]['p99_ratio'] for run in runs]
+        met = [r is not None and r <= TARGET_RATIO for r in ratios]
         verdict[rate] = {
-            'p99_ratio': ratio,
-            'ratio_met': ratio is not None and ratio <= TARGET_RATIO,
-            'detector_dropped': r['detector']['dropped'],
+            'p99_ratio': ratios[-1] if len(runs) == 1 else ratios,
+            'ratio_met': all(met),
+            'runs_met': f'{sum(met)} of {len(runs)}',
+            'detector_dropped': [run['rates'][rate]['detector']['dropped'] for run in runs],
         }
     payload: dict[str, Any] = {
         'description': ('detector node input-to-decision latency (JointState publish -> '
@@ -411,6 +421,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         'target': {'p99_ratio_max': TARGET_RATIO, 'drops_at_1khz': 0},
         'load_average': {'before': load_before, 'after': load_average()},
         **results,
+        'runs': [{'load_average_before': {rate: r['load_average_before']
+                                          for rate, r in run['rates'].items()},
+                  'rates': {rate: {'relay_p99_us': r['relay']['p99_us'],
+                                   'detector_p99_us': r['detector']['p99_us'],
+                                   'p99_ratio': r['p99_ratio'],
+                                   'dropped': [r['relay']['dropped'],
+                                               r['detector']['dropped']]}
+                            for rate, r in run['rates'].items()}}
+                 for run in runs],
         'verdict': verdict,
     }
     profile = results.get('callback_profile')
@@ -422,8 +441,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'\nwrote {save(payload, args.out, NAME)}')
     for rate, v in verdict.items():
         print(f"{rate} Hz: p99 ratio {v['p99_ratio']} (target <= {TARGET_RATIO}: "
-              f"{'met' if v['ratio_met'] else 'MISSED'}), detector dropped "
-              f"{v['detector_dropped']}")
+              f"{v['runs_met']} runs met), detector dropped {v['detector_dropped']}")
     print(f'load {payload["load_average"]}')
     return 0 if results['rates'] else 1
 

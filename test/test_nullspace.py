@@ -244,6 +244,33 @@ def test_the_one_sample_path_equals_the_batch() -> None:
                                        rtol=1e-12, atol=1e-12, err_msg=field)
 
 
+def test_split_one_is_the_decomposition_applied() -> None:
+    """split_one gives decompose's P tau, Z tau and gain (1e-12), or None.
+
+    None near a singularity and for a projection it does not cover.
+    """
+    model = robot('xarm6')
+    rng = np.random.default_rng(602)
+    q = regular_configurations(model, rng, 30)
+    q[:5, 4] = rng.uniform(-1e-12, 1e-12, 5)  # the wrist singularity
+    jac = model.jacobian(q)
+    tau = rng.normal(0.0, 5.0, (30, model.n))
+    v = oblique_directions(rng, 1)
+    proj = NullSpaceProjector(6, model.n, v)
+    quick = 0
+    for k in range(len(q)):
+        split, got = proj.decompose(jac[k]), proj.split_one(jac[k], tau[k])
+        if got is None:
+            continue
+        quick += 1
+        np.testing.assert_allclose(got[0], split.projector @ tau[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[1], split.estimator @ tau[k], rtol=0, atol=1e-12)
+        assert got[2] == pytest.approx(float(split.gain), rel=1e-12)
+    assert quick >= 25
+    orthogonal = NullSpaceProjector(6, model.n, v, projection='orthogonal')
+    assert orthogonal.split_one(jac[10], tau[10]) is None
+
+
 def test_broadcasting_equals_per_sample_exactly() -> None:
     """One tau against a batch of J, and one J against a batch of tau, broadcast exactly."""
     model = robot('xarm7')

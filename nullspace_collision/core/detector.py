@@ -382,7 +382,9 @@ class DetectionPipeline:
                  stamps_ns: ArrayLike | None) -> tuple[NullSpaceTorques, ObserverState | None]:
         """Return :meth:`torques` and the observer's state after the last sample (or None)."""
         qa, dqa, ea = self._inputs(q, dq, effort)
-        tau_ext = self.estimator.estimate(qa, dqa, ea)
+        one = qa.ndim == 1
+        tau_ext = self.estimator.estimate_one(qa, dqa, ea) if one else \
+            self.estimator.estimate(qa, dqa, ea)
         state = None
         if self.observer is not None:
             if stamps_ns is None:
@@ -397,8 +399,20 @@ class DetectionPipeline:
                                                    state=self.observer.state)
             else:
                 raise DimensionMismatch('q', f'(T, {self.n}) or ({self.n},)', qa.shape)
+        quick = None
+        if one and self.task_frame == 'base':  # the live step: checked once, no P formed
+            jac = self.model.tcp_jacobian_one(qa)
+            quick = self._projector.split_one(jac, tau_ext)
+        if quick is not None:
+            tau_n, task_force, gain = quick
+            norm = np.asarray(math.sqrt(float(tau_n @ tau_n)))
+            statistic = norm if self._projector.whitening is None else \
+                self._projector.statistic(tau_n)
+            return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
+                                    gain=np.asarray(gain), statistic=statistic,
+                                    task_force=task_force), state
         split = self._projector.decompose(self.task_jacobian(qa))
-        if qa.ndim == 1:  # matrix-vector products: 5 µs less per live step than the batch's
+        if one:  # matrix-vector products: 5 µs less per live step than the batch's
             tau_n = split.projector @ tau_ext
             norm = np.asarray(math.sqrt(float(tau_n @ tau_n)))
             task_force = split.estimator @ tau_ext

@@ -242,10 +242,13 @@ class RobotModel:
         """
         qs = np.asarray(q, dtype=float)
         if qs.ndim == 1:
-            return np.asarray(pin.computeFrameJacobian(
-                self._tcp_model, self._tcp_data, self._q(qs), self._tcp_id,
-                pin.LOCAL_WORLD_ALIGNED))
+            return self.tcp_jacobian_one(self._q(qs))
         return self.point_jacobian(qs, self.tip_frame, self.tcp_offset)
+
+    def tcp_jacobian_one(self, q: FloatArray) -> FloatArray:
+        """Return :meth:`jacobian` of one checked sample (finite, (n,)): no checks."""
+        return np.asarray(pin.computeFrameJacobian(self._tcp_model, self._tcp_data, q,
+                                                   self._tcp_id, pin.LOCAL_WORLD_ALIGNED))
 
     def frame_pose(
         self, q: ArrayLike, frame: str, offset: ArrayLike = (0.0, 0.0, 0.0)

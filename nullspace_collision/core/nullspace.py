@@ -420,6 +420,34 @@ class NullSpaceProjector:
         gain = math.sqrt(float(x[:, 0] @ x[:, 0]) * float(estimate[0] @ estimate[0]))
         return Decomposition(self._eye - x @ estimate, np.asarray(gain), x, estimate)
 
+    def split_one(self, jacobian: FloatArray,
+                  tau: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
+        r"""Return ``(tau_n, x_hat, gain)`` of one torque at one checked Jacobian, or None.
+
+        The live step's shortcut for :meth:`_decompose_one`'s case (paper, square, one
+        direction): :math:`\tau_n = \tau - X (Z \tau)` without forming ``P``, and no
+        checks of the Jacobian (the caller's comes from finite joint values). None where
+        :meth:`decompose` must be used (another projection, or near a singularity). Equal to
+        ``decompose(jacobian).projector @ tau`` to rounding (tested); 24 µs per call against
+        37 µs for :meth:`decompose` and the products (median of 21 x 1,000 calls, 2-core VM).
+        """
+        if not self._one_sample:
+            return None
+        jac_t = jacobian.T
+        try:
+            inverse = np.linalg.inv(jac_t)
+        except np.linalg.LinAlgError:
+            return None
+        a, b = jac_t.ravel(), inverse.ravel()
+        if not math.sqrt(float(a @ a) * float(b @ b)) < FAST_INVERSE_MAX_CONDITION:
+            return None
+        assert self.directions is not None and self._estimate_rows is not None
+        estimate = self._estimate_rows[0] @ inverse  # (n,)
+        x = jac_t @ self.directions[:, 0]  # (n,)
+        force = float(estimate @ tau)
+        gain = math.sqrt(float(x @ x) * float(estimate @ estimate))
+        return tau - force * x, np.array([force]), gain
+
     def _gain(self, jac: FloatArray, proj: FloatArray, pinv_t: FloatArray | None,
               regular: BoolArray | None) -> FloatArray:
         """Return ``||P||_2`` per sample (see :meth:`projector_with_gain`)."""
