@@ -31,6 +31,7 @@ import argparse
 from collections.abc import Sequence
 import os
 from pathlib import Path
+import struct
 import sys
 import tempfile
 import time
@@ -50,6 +51,8 @@ RATES = (100.0, 250.0, 1000.0)
 TARGET_RATIO = 1.5
 #: Below this much time to the next publish the loop busy-waits instead of spinning [ns].
 SPIN_MARGIN_NS = 250_000
+#: A serialized header after the CDR encapsulation: stamp (sec, nanosec), frame_id length.
+_HEADER = struct.Struct('<iII')
 #: Time given to late messages after each rate's stream [s].
 DRAIN_S = 0.6
 WARMUP_S = 2.0
@@ -90,9 +93,9 @@ class Bench:
         # Callbacks that take (msg, info) get the rmw message info (rclpy >= Iron).
         self.subscriptions = [
             self.node.create_subscription(JointState, '/relay/joint_states', self._on_relay,
-                                          deep),
+                                          deep, raw=True),
             self.node.create_subscription(DiagnosticArray, '/detector/collision_stamped',
-                                          self._on_decision, deep),
+                                          self._on_decision, deep, raw=True),
         ]
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       10)
@@ -107,15 +110,33 @@ class Bench:
         self.seq = 0
 
     # -- receivers (DDS reception time, from the message info) -------------------------------
-    def _seq(self, stamp: Any) -> int:
-        return self.seq_of.get(stamp.sec * 1_000_000_000 + stamp.nanosec, -1)
+    # Both outputs are taken serialized, and a callback takes everything queued: at 1 kHz
+    # this one process publishes and receives two streams, and decoding each message (one
+    # executor round trip each) made it fall behind until its own queues overflowed (about
+    # half of the outputs at 1 kHz counted as dropped although the nodes had sent them). The
+    # reception time is the rmw's, stamped on arrival, whenever the message is taken.
+    def _taken(self, index: int, data: bytes, info: dict[str, Any]) -> list[tuple[int, int]]:
+        """Return (input number, reception ns) of ``data`` and of what is queued behind it.
 
-    def _on_relay(self, msg: Any, info: dict[str, Any]) -> None:
-        self.relay.append((self._seq(msg.header.stamp), info['received_timestamp']))
+        The input number comes from the header's stamp; -1 for a header with an empty
+        ``frame_id`` (a fail-safe decision with no sample).
+        """
+        sub, out = self.subscriptions[index], []
+        while True:
+            sec, nanosec, length = _HEADER.unpack_from(data, 4)
+            seq = self.seq_of.get(sec * 1_000_000_000 + nanosec, -1) if length > 1 else -1
+            out.append((seq, info['received_timestamp']))
+            with sub.handle:
+                item = sub.handle.take_message(sub.msg_type, True)
+            if item is None:
+                return out
+            data, info = item
 
-    def _on_decision(self, msg: Any, info: dict[str, Any]) -> None:
-        if msg.header.frame_id:  # '' : a fail-safe decision with no sample
-            self.decisions.append((self._seq(msg.header.stamp), info['received_timestamp']))
+    def _on_relay(self, data: bytes, info: dict[str, Any]) -> None:
+        self.relay.extend(self._taken(0, data, info))
+
+    def _on_decision(self, data: bytes, info: dict[str, Any]) -> None:
+        self.decisions.extend(self._taken(1, data, info))
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:

@@ -52,6 +52,8 @@ GROWTH_LIMIT_MB = 5.0
 #: Target: the detector's CPU at most this times the bare relay's on the same stream.
 CPU_RATIO_LIMIT = 1.0
 DISCOVERY_TIMEOUT = 60.0
+#: Pause before the counting callbacks take what is queued [s] (see ``Watcher._drain``).
+DRAIN_PAUSE = 0.02
 DETECTOR_PREFIX = '/detector'
 
 
@@ -117,7 +119,7 @@ class Watcher:
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.subs = [
             self.node.create_subscription(Float64, f'{DETECTOR_PREFIX}/null_space_torque_norm',
-                                          self._on_norm, deep),
+                                          self._on_norm, deep, raw=True),
             self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10),
         ]
         if relay:  # taken raw: counting it must not cost this script a JointState decode
@@ -134,11 +136,28 @@ class Watcher:
         except Exception:  # the context shut down under the executor
             pass
 
-    def _on_norm(self, msg: Any) -> None:
-        self.outputs += 1
+    def _drain(self, index: int) -> int:
+        """Return 1 + the messages queued on ``subs[index]`` after a short pause, taken.
+
+        One executor wake-up per ``DRAIN_PAUSE`` instead of one per message: this script
+        publishes at 1 kHz and counts two 1 kHz streams in one Python process; counting
+        message by message, it fell behind and its own queues overflowed (927 of 600,000
+        outputs "lost" on the receiving side although the detector published them all).
+        """
+        time.sleep(DRAIN_PAUSE)
+        sub, count = self.subs[index], 1
+        while True:
+            with sub.handle:
+                item = sub.handle.take_message(sub.msg_type, True)
+            if item is None:
+                return count
+            count += 1
+
+    def _on_norm(self, msg: bytes) -> None:
+        self.outputs += self._drain(0)
 
     def _on_relayed(self, msg: bytes) -> None:
-        self.relayed += 1
+        self.relayed += self._drain(2)
 
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
@@ -305,6 +324,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--threshold', type=float, default=7.2, help='detector threshold [N·m]')
     parser.add_argument('--sample-every', type=float, default=None,
                         help='RSS/CPU sampling period [s] (default 5, quick 0.5)')
+    parser.add_argument('--executor', choices=('single', 'multi', 'events'),
+                        help="spin both nodes with this rclpy executor (bench/executor_node.py)"
+                        " instead of the shipped rclpy.spin")
     parser.add_argument('--no-relay', action='store_true',
                         help='leave out the bare relay that gives the CPU its floor')
     parser.add_argument('--out', help=f'result file (default bench/results/{NAME}.json)')
@@ -325,12 +347,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         params, stale_timeout = detector_params(folder, args.threshold)
         print(f'simulating a {window_s:g} s window at {args.rate:g} Hz ...', flush=True)
         messages = make_messages(args.rate, window_s)
-        proc = Child('detector', [sys.executable, '-m', 'nullspace_collision.nodes.detector_node',
-                                  '--ros-args', '--params-file', str(params)],
+        here = Path(__file__).resolve().parent
+        detector = [sys.executable, '-m', 'nullspace_collision.nodes.detector_node']
+        relay_cmd = [sys.executable, str(here / 'relay_node.py')]
+        if args.executor:
+            runner = [sys.executable, str(here / 'executor_node.py'), args.executor]
+            detector, relay_cmd = [*runner, 'detector'], [*runner, 'relay']
+        proc = Child('detector', [*detector, '--ros-args', '--params-file', str(params)],
                      env, folder / 'detector.log')
-        relay = None if args.no_relay else Child(
-            'relay', [sys.executable, str(Path(__file__).with_name('relay_node.py'))],
-            env, folder / 'relay.log')
+        relay = None if args.no_relay else Child('relay', relay_cmd, env, folder / 'relay.log')
         watcher = Watcher(lease.domain_id, relay is not None)
         try:
             watcher.wait_connected(DISCOVERY_TIMEOUT)
@@ -377,6 +402,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         'sample_every_s': sample_every,
         'window_s': window_s,
         'threshold': args.threshold,
+        'executor': args.executor or 'rclpy.spin (shipped)',
         'load_average': {'before': load_before, 'after': load_average()},
         **figures,
         'detector_exit_code': exit_code,
