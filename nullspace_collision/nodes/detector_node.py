@@ -95,7 +95,13 @@ from .conversions import PLAUSIBILITY_FACTOR, POSITION_MARGIN, InputBounds, Join
 from .detector_status import DetectorDiagnostics
 from .input_health import WARN_HOLD, InputEvents, InputHealth
 from .parameters import declare_detector_parameters, live_changes, read_detector_config
-from .processing import OUTPUT_DEPTH, ContactOutputs, DetectorOutputs, SampleProcessor
+from .processing import (
+    OUTPUT_DEPTH,
+    ContactOutputs,
+    DetectorOutputs,
+    SampleProcessor,
+    output_publisher,
+)
 from .spinning import run_node
 from .startup import init_ros, params_file_problem
 
@@ -196,7 +202,7 @@ class DetectorNode(Node):
             self._contacts)
         self._diagnostics = DetectorDiagnostics(self._processor, self._bounds,
                                                 lambda: self._outputs.fail_safe_sent)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_DEPTH)
+        self._pub_diag = output_publisher(self, DiagnosticArray, '/diagnostics')
         self.subscription = self.create_subscription(
             JointState, 'joint_states', self.on_joint_state, INPUT_QOS, raw=True,
             event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))

@@ -23,7 +23,9 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, WrenchStamped
 import numpy as np
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 
@@ -50,6 +52,8 @@ __all__ = [
 #: ``MAX_BATCH`` messages per topic; a shallower writer history would overwrite outputs
 #: before a subscriber acknowledged them.
 OUTPUT_DEPTH = 1000
+#: No QoS event handlers on the outputs (see :func:`output_publisher`).
+QUIET_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 #: Processing times kept for the running p50/p99.
 LATENCY_WINDOW = 2048
 #: Time constant of the velocity estimate used when messages carry no velocity [s].
@@ -64,6 +68,17 @@ FAIL_SAFE_NO_SAMPLE = 'collision (fail-safe: no valid sample)'
 
 #: (the input's header, its sample, its velocity) of valid messages in order.
 Run = list[tuple[Any, JointSample, np.ndarray]]
+
+
+def output_publisher(node: Node, msg_type: Any, topic: str) -> Publisher:
+    """Create an output publisher (reliable, ``OUTPUT_DEPTH``) without QoS event handlers.
+
+    rclpy gives every publisher two default handlers (incompatible QoS and type), each a
+    waitable that the single-threaded executor visits on every spin: 20 of the detector's 23
+    waitables, for every 1 kHz message. A subscriber whose QoS does not match is still told
+    so by its own middleware; the input's handlers stay.
+    """
+    return node.create_publisher(msg_type, topic, OUTPUT_DEPTH, event_callbacks=QUIET_EVENTS)
 
 
 class LatencyStats:
@@ -126,15 +141,14 @@ class DetectorOutputs:
     """
 
     def __init__(self, node: Node, joint_names: Sequence[str], whitened: bool = False) -> None:
-        self.collision = node.create_publisher(Bool, '~/collision', OUTPUT_DEPTH)
-        self.norm = node.create_publisher(Float64, '~/null_space_torque_norm', OUTPUT_DEPTH)
-        self.tau_n = node.create_publisher(JointState, '~/null_space_torque', OUTPUT_DEPTH)
-        self.tau_ext = node.create_publisher(JointState, '~/external_torque', OUTPUT_DEPTH)
-        self.stamped = node.create_publisher(DiagnosticArray, '~/collision_stamped',
-                                             OUTPUT_DEPTH)
-        self.statistic = node.create_publisher(Float64, '~/test_statistic', OUTPUT_DEPTH) \
+        self.collision = output_publisher(node, Bool, '~/collision')
+        self.norm = output_publisher(node, Float64, '~/null_space_torque_norm')
+        self.tau_n = output_publisher(node, JointState, '~/null_space_torque')
+        self.tau_ext = output_publisher(node, JointState, '~/external_torque')
+        self.stamped = output_publisher(node, DiagnosticArray, '~/collision_stamped')
+        self.statistic = output_publisher(node, Float64, '~/test_statistic') \
             if whitened else None
-        self.task_force = node.create_publisher(WrenchStamped, '~/task_force', OUTPUT_DEPTH)
+        self.task_force = output_publisher(node, WrenchStamped, '~/task_force')
         self._wrench = WrenchStamped()
         self._task_force_wanted = False
         #: the frame of ``~/task_force`` (the task directions' axes) and the map x_hat -> wrench.
@@ -237,8 +251,8 @@ class ContactOutputs:
     """
 
     def __init__(self, node: Node) -> None:
-        self.contact = node.create_publisher(WrenchStamped, '~/contact', OUTPUT_DEPTH)
-        self.point = node.create_publisher(PointStamped, '~/contact_point', OUTPUT_DEPTH)
+        self.contact = output_publisher(node, WrenchStamped, '~/contact')
+        self.point = output_publisher(node, PointStamped, '~/contact_point')
         self._wrench = WrenchStamped()
         self._point = PointStamped()
         #: the last contact isolated, or None.
