@@ -14,16 +14,12 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import rclpy
-from rclpy.executors import (
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.nodes.detector_node import DetectorNode
 from nullspace_collision.nodes.parameters import read_detector_config
+from nullspace_collision.nodes.spinning import run_node
 from nullspace_collision.nodes.startup import init_ros
 
 KINDS = ('single', 'multi', 'events')
@@ -54,16 +50,7 @@ def main(argv: list[str]) -> int:
     else:
         config, _ = read_detector_config()
         node = DetectorNode(config, build_pipeline(config))
-    spinner = executor(kind)
-    spinner.add_node(node)
-    try:
-        spinner.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(node, executor=executor(kind))
 
 
 if __name__ == '__main__':

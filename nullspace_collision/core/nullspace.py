@@ -96,6 +96,23 @@ def _finite(name: str, array: FloatArray) -> None:
         raise InvalidValue(name, msg_value, 'finite numbers')
 
 
+def _regular_inverse(matrix: FloatArray) -> FloatArray | None:
+    """Return the LU inverse of a well-conditioned square matrix, else None.
+
+    Well-conditioned: the estimate ``||A||_F ||A^-1||_F`` is below
+    :data:`FAST_INVERSE_MAX_CONDITION`.
+    """
+    try:
+        inverse = np.linalg.inv(matrix)
+    except np.linalg.LinAlgError:
+        return None
+    a, b = matrix.ravel(), inverse.ravel()
+    # Python floats: a huge or NaN inverse gives inf or NaN here, never a warning.
+    if not math.sqrt(float(a @ a) * float(b @ b)) < FAST_INVERSE_MAX_CONDITION:
+        return None
+    return np.asarray(inverse)
+
+
 def task_space_metric(directions: ArrayLike, task_dim: int | None = None) -> FloatArray:
     r"""Return the oblique projector :math:`W = V G^{-1} V^T` onto the limited task space.
 
@@ -405,14 +422,8 @@ class NullSpaceProjector:
         on one sample (best of 3 x 20,000 calls, 2-core VM at a load average of 4).
         """
         jac_t = jac.T
-        try:
-            inverse = np.linalg.inv(jac_t)
-        except np.linalg.LinAlgError:
-            return None
-        a, b = jac_t.ravel(), inverse.ravel()
-        # Python floats: a huge or NaN inverse gives inf or NaN here, never a warning.
-        estimate_condition = math.sqrt(float(a @ a) * float(b @ b))
-        if not estimate_condition < FAST_INVERSE_MAX_CONDITION:
+        inverse = _regular_inverse(jac_t)
+        if inverse is None:
             return None
         assert self.directions is not None and self._estimate_rows is not None
         estimate = self._estimate_rows @ inverse  # (1, n)
@@ -428,18 +439,15 @@ class NullSpaceProjector:
         direction): :math:`\tau_n = \tau - X (Z \tau)` without forming ``P``, and no
         checks of the Jacobian (the caller's comes from finite joint values). None where
         :meth:`decompose` must be used (another projection, or near a singularity). Equal to
-        ``decompose(jacobian).projector @ tau`` to rounding (tested); 24 µs per call against
-        37 µs for :meth:`decompose` and the products (median of 21 x 1,000 calls, 2-core VM).
+        ``decompose(jacobian).projector @ tau`` to rounding (tested); 54-56 µs per call
+        against 63 µs for :meth:`decompose` and its two products (median of 21 x 1,000
+        calls, 2-core VM beside a 1 kHz soak).
         """
         if not self._one_sample:
             return None
         jac_t = jacobian.T
-        try:
-            inverse = np.linalg.inv(jac_t)
-        except np.linalg.LinAlgError:
-            return None
-        a, b = jac_t.ravel(), inverse.ravel()
-        if not math.sqrt(float(a @ a) * float(b @ b)) < FAST_INVERSE_MAX_CONDITION:
+        inverse = _regular_inverse(jac_t)
+        if inverse is None:
             return None
         assert self.directions is not None and self._estimate_rows is not None
         estimate = self._estimate_rows[0] @ inverse  # (n,)

@@ -34,7 +34,8 @@ def spin_until(executor: Executor, done: Callable[[], bool], period: float = 0.1
             return
 
 
-def run_node(node: Node, done: Callable[[], bool] | None = None) -> int:
+def run_node(node: Node, done: Callable[[], bool] | None = None,
+             executor: Executor | None = None) -> int:
     """Spin ``node`` until Ctrl-C or shutdown (or ``done()``), then destroy it; return 0.
 
     The Jazzy ``main()`` shape: a signal or an external shutdown ends the spin quietly, and
@@ -43,9 +44,13 @@ def run_node(node: Node, done: Callable[[], bool] | None = None) -> int:
     Args:
         node: the node, built on the default context.
         done: stop once this returns true (None: spin until interrupted).
+        executor: spin with this executor (None: ``rclpy.spin``'s single-threaded one).
     """
     try:
-        if done is None:
+        if executor is not None:
+            executor.add_node(node)
+            executor.spin()
+        elif done is None:
             rclpy.spin(node)
         else:
             executor = SingleThreadedExecutor()
