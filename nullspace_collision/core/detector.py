@@ -401,29 +401,24 @@ class DetectionPipeline:
                 raise DimensionMismatch('q', f'(T, {self.n}) or ({self.n},)', qa.shape)
         quick = None
         if one and self.task_frame == 'base':  # the live step: checked once, no P formed
-            jac = self.model.tcp_jacobian_one(qa)
-            quick = self._projector.split_one(jac, tau_ext)
+            quick = self._projector.split_one(self.model.tcp_jacobian_one(qa), tau_ext)
+        gain: float | FloatArray
         if quick is not None:
             tau_n, task_force, gain = quick
-            norm = np.asarray(math.sqrt(float(tau_n @ tau_n)))
-            statistic = norm if self._projector.whitening is None else \
-                self._projector.statistic(tau_n)
-            return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
-                                    gain=np.asarray(gain), statistic=statistic,
-                                    task_force=task_force), state
-        split = self._projector.decompose(self.task_jacobian(qa))
-        if one:  # matrix-vector products: 5 µs less per live step than the batch's
-            tau_n = split.projector @ tau_ext
-            norm = np.asarray(math.sqrt(float(tau_n @ tau_n)))
-            task_force = split.estimator @ tau_ext
         else:
-            tau_n = (split.projector @ tau_ext[..., None])[..., 0]
-            norm = np.asarray(np.linalg.norm(tau_n, axis=-1))
-            task_force = (split.estimator @ tau_ext[..., None])[..., 0]
+            split = self._projector.decompose(self.task_jacobian(qa))
+            gain = split.gain
+            if one:  # matrix-vector products: 5 µs less per live step than the batch's
+                tau_n, task_force = split.projector @ tau_ext, split.estimator @ tau_ext
+            else:
+                tau_n = (split.projector @ tau_ext[..., None])[..., 0]
+                task_force = (split.estimator @ tau_ext[..., None])[..., 0]
+        norm = np.asarray(math.sqrt(float(tau_n @ tau_n)) if one else
+                          np.linalg.norm(tau_n, axis=-1))
         statistic = norm if self._projector.whitening is None else \
             self._projector.statistic(tau_n)
         return NullSpaceTorques(tau_ext=tau_ext, tau_n=tau_n, norm=norm,
-                                gain=np.asarray(split.gain), statistic=statistic,
+                                gain=np.asarray(gain), statistic=statistic,
                                 task_force=task_force), state
 
     def _channels(self, t: NullSpaceTorques, scale: FloatArray,
