@@ -107,8 +107,9 @@ def _regular_inverse(matrix: FloatArray) -> FloatArray | None:
     except np.linalg.LinAlgError:
         return None
     a, b = matrix.ravel(), inverse.ravel()
-    # Python floats: a huge or NaN inverse gives inf or NaN here, never a warning.
-    if not math.sqrt(float(a @ a) * float(b @ b)) < FAST_INVERSE_MAX_CONDITION:
+    with np.errstate(over='ignore', invalid='ignore'):  # a huge inverse: inf, then None
+        estimate = math.sqrt(float(a @ a) * float(b @ b))
+    if not estimate < FAST_INVERSE_MAX_CONDITION:
         return None
     return np.asarray(inverse)
 
