@@ -400,7 +400,8 @@ class DetectionPipeline:
             else:
                 raise DimensionMismatch('q', f'(T, {self.n}) or ({self.n},)', qa.shape)
         quick = None
-        if one and self.task_frame == 'base':  # the live step: checked once, no P formed
+        if one and self.task_frame == 'base' and self._projector.splits_one:
+            # the live step: checked once, no P formed
             quick = self._projector.split_one(self.model.tcp_jacobian_one(qa), tau_ext)
         gain: float | FloatArray
         if quick is not None:

@@ -432,6 +432,11 @@ class NullSpaceProjector:
         gain = math.sqrt(float(x[:, 0] @ x[:, 0]) * float(estimate[0] @ estimate[0]))
         return Decomposition(self._eye - x @ estimate, np.asarray(gain), x, estimate)
 
+    @property
+    def splits_one(self) -> bool:
+        """Whether :meth:`split_one` applies (paper projection, square, one direction)."""
+        return self._one_sample
+
     def split_one(self, jacobian: FloatArray,
                   tau: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
         r"""Return ``(tau_n, x_hat, gain)`` of one torque at one checked Jacobian, or None.
