@@ -399,13 +399,3 @@ class TorqueEstimator:
             The external joint torque, leading axes broadcast.
         """
         return self.motor_torque(effort) - self.gravity_torque(q) - self.friction_torque(dq)
-
-    def estimate_one(self, q: FloatArray, dq: FloatArray, effort: FloatArray) -> FloatArray:
-        """Return :meth:`estimate` of one checked sample (finite, (n,) each): no checks."""
-        tau = effort * self.torque_constants if self.effort_unit == 'current' else effort.copy()
-        if self._gravity is not None:
-            tau -= self._gravity.gravity(q)
-        f = self.friction
-        if f is not None:
-            tau -= sigmoid_friction(dq, self.torque_constants, f.s, f.alpha, f.viscous)
-        return tau

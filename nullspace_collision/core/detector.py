@@ -383,8 +383,7 @@ class DetectionPipeline:
         """Return :meth:`torques` and the observer's state after the last sample (or None)."""
         qa, dqa, ea = self._inputs(q, dq, effort)
         one = qa.ndim == 1
-        tau_ext = self.estimator.estimate_one(qa, dqa, ea) if one else \
-            self.estimator.estimate(qa, dqa, ea)
+        tau_ext = self.estimator.estimate(qa, dqa, ea)
         state = None
         if self.observer is not None:
             if stamps_ns is None:

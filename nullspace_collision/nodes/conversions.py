@@ -540,10 +540,9 @@ class RawJointStateReader:
         if not ((values >= low) & (values <= high)).all():
             self._raise_for(values)  # one test for all; the field checks name what failed
         n = self._index.size
-        parts = [values[k * n:(k + 1) * n] for k in range(len(self._fields))]
         fields: list[FloatArray | None] = [None, None, None]
-        for slot, part in zip(self._fields, parts, strict=True):
-            fields[slot] = part
+        for k, slot in enumerate(self._fields):
+            fields[slot] = values[k * n:(k + 1) * n]
         stamp = Time(sec=sec, nanosec=nanosec)
         sample = JointSample(sec * 1_000_000_000 + nanosec, fields[0], fields[1], fields[2])
         return InputHeader(stamp, self._frame_id), sample
