@@ -25,6 +25,7 @@ from ros_helpers import (
     module_command,
     open_context,
     ros_env,
+    values,
 )
 
 from nullspace_collision.config import DetectorConfig, build_pipeline
@@ -36,6 +37,7 @@ from nullspace_collision.supervisor import Child
 THRESHOLD = 30.0
 STALE_TIMEOUT = 0.3
 STREAM_TIMEOUT = 30.0
+LOST = 'messages lost (sequence gaps)'
 
 
 @dataclass
@@ -84,6 +86,14 @@ class Rig:
                                    atol=1e-9)
         return stamps
 
+    def reported_lost(self, since: int) -> int:
+        """Return the most inputs the detector reported lost in its diagnostics from ``since``.
+
+        -1 before the first diagnostic that reports the count.
+        """
+        return max((int(values(s)[LOST]) for s in self.probe.diagnostics[since:]
+                    if LOST in values(s)), default=-1)
+
     def wait_outputs(self, count: int, since: int) -> None:
         """Wait until ``count`` outputs arrived after index ``since``."""
         self.probe.wait_until(lambda: len(self.probe.tau_n) >= since + count,
@@ -117,21 +127,29 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
 
 
 def test_detector_restart_is_correct_at_once(rig: Rig) -> None:
-    """A detector killed and restarted under the stream answers every message exactly."""
+    """A detector killed and restarted under the stream answers every message exactly.
+
+    The input is best effort: an input lost on its way to the new process (a stalled CPU while
+    discovery settles) has no output, and must be one the detector reports lost.
+    """
     probe = rig.probe
     rig.wait_outputs(30, 0)
     rig.check_outputs(0)
     rig.detector.kill()
     assert not rig.detector.alive
-    mark = len(probe.tau_n)
+    mark, since = len(probe.tau_n), len(probe.diagnostics)
     rig.detector.restart()
     rig.wait_outputs(50, mark)
     stamps = rig.check_outputs(mark)
-    # From the first message the new process received on, every input has its output.
+    # From the first message the new process received on, every input has its output...
     first, last = min(stamps), max(stamps)
-    sent = sorted(stamp_to_ns(m.header.stamp) for m in probe.inputs
-                  if first <= stamp_to_ns(m.header.stamp) <= last)
-    assert sorted(set(stamps)) == sent
+    sent = {stamp_to_ns(m.header.stamp) for m in probe.inputs
+            if first <= stamp_to_ns(m.header.stamp) <= last}
+    assert len(stamps) == len(set(stamps)) and set(stamps) <= sent
+    # ... or is counted lost by the new process (its diagnostics, sequence gaps).
+    missing = len(sent - set(stamps))
+    probe.wait_until(lambda: rig.reported_lost(since) >= missing,
+                     f'{missing} inputs without an output reported lost', STREAM_TIMEOUT)
     # Collision-free motion: once the input flows, the decisions are false.
     assert not np.any(np.linalg.norm(rig.expected(stamps), axis=-1) > THRESHOLD)
     probe.wait_until(lambda: probe.collision[-10:] == [False] * 10, 'quiet decisions')
