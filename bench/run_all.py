@@ -1,34 +1,59 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Run every benchmark script in turn (``make bench``); each writes bench/results/<name>.json."""
+"""Run every benchmark in turn (``make bench``); together they write every bench/results file.
+
+About an hour on the 2-core VM. Run it on an otherwise idle machine: the soak, latency and fleet
+figures are timings. ``--only NAME ...`` runs some of them (by script name, ``soak`` included).
+"""
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 import subprocess
 import sys
 import time
 
 HERE = Path(__file__).resolve().parent
-#: In order, quick ones first. A missing script is reported as a failure, never skipped.
-SCRIPTS = ('compute.py', 'throughput.py', 'detection_quality.py', 'workspace_roc.py',
-           'fast_motion.py', 'contact.py', 'latency.py')
+RESULTS = HERE / 'results'
+#: (script, its arguments), quick ones first. A missing script is a failure, never skipped.
+RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ('compute.py', ()),
+    ('throughput.py', ()),
+    ('detection_quality.py', ()),
+    ('workspace_roc.py', ()),
+    ('fast_motion.py', ()),
+    ('contact.py', ()),
+    ('latency.py', ('--repeat', '5')),
+    ('soak.py', ()),
+    *(('soak.py', ('--minutes', '0.5', '--executor', kind,
+                   '--out', str(RESULTS / f'soak_executor_{kind}.json')))
+      for kind in ('single', 'multi', 'events')),
+    ('fleet.py', ()),
+)
 
 
-def main() -> int:
-    """Run the scripts; return non-zero when any failed or is missing."""
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmarks; return non-zero when any failed or is missing."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--only', nargs='+', metavar='NAME',
+                        help='run only these scripts (e.g. compute soak)')
+    args = parser.parse_args(argv)
     failed = []
-    for name in SCRIPTS:
+    for name, extra in RUNS:
+        if args.only and Path(name).stem not in args.only:
+            continue
+        label = ' '.join((name, *extra))
         path = HERE / name
         if not path.is_file():
-            print(f'== {name}: missing', flush=True)
-            failed.append(name)
+            print(f'== {label}: missing', flush=True)
+            failed.append(label)
             continue
-        print(f'== {name}', flush=True)
+        print(f'== {label}', flush=True)
         start = time.monotonic()
-        code = subprocess.call([sys.executable, str(path)], cwd=HERE.parent)
-        print(f'== {name}: exit {code} after {time.monotonic() - start:.0f} s', flush=True)
+        code = subprocess.call([sys.executable, str(path), *extra], cwd=HERE.parent)
+        print(f'== {label}: exit {code} after {time.monotonic() - start:.0f} s', flush=True)
         if code:
-            failed.append(name)
+            failed.append(label)
     if failed:
         print(f'failed: {", ".join(failed)}', file=sys.stderr)
     return 1 if failed else 0
