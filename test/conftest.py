@@ -9,11 +9,9 @@ import os
 from pathlib import Path
 
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision.supervisor import DomainLease
-
-REPO = Path(__file__).resolve().parents[1]
-URDF = REPO / 'config' / 'xarm6.urdf'
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
@@ -58,4 +56,4 @@ def ros_context(ros_domain: int):
 @pytest.fixture
 def xarm6_urdf() -> Path:
     """Return the shipped xArm 6 URDF."""
-    return URDF
+    return XARM6_URDF

@@ -36,7 +36,6 @@ from nullspace_collision.nodes.conversions import joint_state, stamp_to_ns
 from nullspace_collision.supervisor import Child, DomainLease
 from nullspace_collision.supervisor import ros_environment as ros_env
 
-REPO = Path(__file__).resolve().parents[1]
 ARM = tuple(f'joint{i}' for i in range(1, 7))
 DETECTOR_MODULE = 'nullspace_collision.nodes.detector_node'
 MOCK_MODULE = 'nullspace_collision.nodes.mock_xarm_node'

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from repo_files import BAGS, MOCK_IDENTIFIED, NOMINAL
 
 from nullspace_collision.analysis import (
     GroundTruth,
@@ -32,10 +33,6 @@ from nullspace_collision.core.model import RobotModel
 from nullspace_collision.core.runs import true_runs
 from nullspace_collision.exceptions import BagFormatError, InvalidValue
 
-REPO = Path(__file__).resolve().parents[1]
-BAGS = REPO / 'bags'
-NOMINAL = REPO / 'config' / 'xarm6_nominal.yaml'
-IDENTIFIED = REPO / 'config' / 'identified' / 'xarm6_mock.yaml'
 NAMES = tuple(f'joint{i}' for i in range(1, 7))
 
 
@@ -43,7 +40,7 @@ NAMES = tuple(f'joint{i}' for i in range(1, 7))
 def mock_config(**changes: object) -> DetectorConfig:
     """Return the nominal parameters with the mock's identified compensation and ``changes``."""
     cfg = load_detector_config(NOMINAL).with_changes({
-        'gravity_compensation': 'identified', 'gravity_parameters': str(IDENTIFIED),
+        'gravity_compensation': 'identified', 'gravity_parameters': str(MOCK_IDENTIFIED),
         'friction_compensation': True, 'threshold': 1.85})
     return cfg.with_changes(dict(changes)) if changes else cfg
 

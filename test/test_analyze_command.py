@@ -8,15 +8,12 @@ from pathlib import Path
 import shutil
 
 import pytest
+from repo_files import BAGS, MOCK_IDENTIFIED, NOMINAL, REPO
 
 from nullspace_collision import cli
 from nullspace_collision.detector_setup import detector_setup
 
-REPO = Path(__file__).resolve().parents[1]
-BAGS = REPO / 'bags'
 U_CYCLE = BAGS / 'paper_u_cycle'
-NOMINAL = REPO / 'config' / 'xarm6_nominal.yaml'
-IDENTIFIED = REPO / 'config' / 'identified' / 'xarm6_mock.yaml'
 
 
 def analyze_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:  # type: ignore[type-arg]
@@ -85,7 +82,7 @@ def test_config_file_threshold_and_params(capsys: pytest.CaptureFixture[str],
     assert data['detector']['threshold_from'] == 'from detector.yaml'
     assert data['detector']['gravity'] == 'urdf'
     data = analyze_json(capsys, str(U_CYCLE), '--config', str(config), '--params',
-                        str(IDENTIFIED))
+                        str(MOCK_IDENTIFIED))
     assert data['detector']['gravity'] == 'identified (xarm6_mock.yaml)'
     assert 'simulated' in data['detector']['threshold_from']
     auto = detector_setup(threshold='auto')

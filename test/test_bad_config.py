@@ -28,11 +28,11 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
+from repo_files import BAGS, REPO
 from ros_helpers import (
     ARM,
     MOCK_MODULE,
     Q0,
-    REPO,
     DetectorSession,
     arm_message,
     detector_command,
@@ -195,7 +195,7 @@ def cli_cases(f: dict[str, Path]) -> dict[str, Case]:
     def replay(*args: str, words: tuple[str, ...], code: int | None = None) -> Case:
         return Case((str(BIN / 'replay'), *args), words, 'replay: error: ', code)
 
-    bag = str(REPO / 'bags' / 'free_motion')
+    bag = str(BAGS / 'free_motion')
     cases = {
         'unknown command': cli('', 'bogus', words=('invalid choice', "'bogus'")),
         'unknown option': cli('', 'paper-table', '--bogus', words=('--bogus',)),
@@ -255,7 +255,7 @@ def cli_cases(f: dict[str, Path]) -> dict[str, Case]:
         'replay junk bag': replay(str(f['mcap junk']), words=('not an MCAP file',)),
         'replay bad rate': replay(bag, '--rate', '-1', words=('--rate', '-1.0')),
         'identify malformed URDF': cli('identify', '--gravity',
-                                       str(REPO / 'bags' / 'ident_gravity'), '--urdf',
+                                       str(BAGS / 'ident_gravity'), '--urdf',
                                        str(f['not urdf']), words=('not a valid URDF',)),
         'mock params file missing': mock(file=f['folder'] / 'none.yaml', words=('none.yaml',)),
     }

@@ -15,6 +15,7 @@ import logging
 from pathlib import Path
 import shutil
 
+from bag_messages import DT, JS, T0, TS, XARM, js_message
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -26,7 +27,6 @@ import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
-from rosbags.typesys import Stores, get_typestore
 import yaml
 import zstandard
 
@@ -40,26 +40,7 @@ from nullspace_collision.bag import (
 from nullspace_collision.bag.cdr import decode_joint_states, joint_state_layout
 from nullspace_collision.exceptions import BagFormatError, InvalidValue
 
-JS = 'sensor_msgs/msg/JointState'
-TS = get_typestore(Stores.ROS2_JAZZY)
-XARM = [f'joint{k}' for k in range(1, 7)]
-T0 = 1_760_000_000_000_000_000  # [ns]
-DT = 10_000_000  # 100 Hz [ns]
-
-
 # -- helpers ------------------------------------------------------------------------------------
-
-
-def js_message(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=''):
-    header = TS.types['std_msgs/msg/Header'](
-        stamp=TS.types['builtin_interfaces/msg/Time'](
-            sec=int(stamp_ns) // 10**9, nanosec=int(stamp_ns) % 10**9),
-        frame_id=frame_id,
-    )
-    return TS.types[JS](
-        header=header, name=list(names), position=np.asarray(position, dtype=float),
-        velocity=np.asarray(velocity, dtype=float), effort=np.asarray(effort, dtype=float),
-    )
 
 
 def js_dict(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=''):

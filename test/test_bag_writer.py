@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from bag_messages import DT, JS, T0, TS, XARM, js_message
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -17,7 +18,7 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys import get_types_from_msg
 import yaml
 
 from nullspace_collision.bag import BagWriter, open_bag, read_joint_states, read_topic_arrays
@@ -25,30 +26,12 @@ from nullspace_collision.bag.cdr import encode_joint_states
 from nullspace_collision.bag.definitions import message_definition
 from nullspace_collision.exceptions import BagFormatError, DimensionMismatch, InvalidValue
 
-JS = 'sensor_msgs/msg/JointState'
-TS = get_typestore(Stores.ROS2_JAZZY)
-XARM = [f'joint{k}' for k in range(1, 7)]
-T0 = 1_760_000_000_000_000_000  # [ns]
-DT = 10_000_000  # [ns]
-
 
 def arm_arrays(n, seed=0):
     """Return stamps (n,) and position, velocity, effort (n, 6) from a seeded generator."""
     rng = np.random.default_rng(seed)
     return (T0 + DT * np.arange(n), rng.normal(size=(n, 6)), rng.normal(size=(n, 6)),
             rng.normal(size=(n, 6)))
-
-
-def js_message(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=''):
-    header = TS.types['std_msgs/msg/Header'](
-        stamp=TS.types['builtin_interfaces/msg/Time'](
-            sec=int(stamp_ns) // 10**9, nanosec=int(stamp_ns) % 10**9),
-        frame_id=frame_id,
-    )
-    return TS.types[JS](
-        header=header, name=list(names), position=np.asarray(position, dtype=float),
-        velocity=np.asarray(velocity, dtype=float), effort=np.asarray(effort, dtype=float),
-    )
 
 
 def plain(value):

@@ -16,8 +16,8 @@ import sys
 from typing import Any
 
 import pytest
+from repo_files import REPO
 
-REPO = Path(__file__).resolve().parents[1]
 BENCH = REPO / 'bench'
 
 

@@ -9,6 +9,7 @@ import shutil
 
 import numpy as np
 import pytest
+from repo_files import BAGS, MOCK_DETECTOR
 
 from nullspace_collision import cli
 from nullspace_collision.bag.reader import read_joint_states
@@ -20,10 +21,8 @@ from nullspace_collision.calibration import (
 from nullspace_collision.config import build_pipeline, load_detector_config
 from nullspace_collision.exceptions import InvalidValue
 
-REPO = Path(__file__).resolve().parents[1]
-MOCK = REPO / 'config' / 'xarm6_mock_detector.yaml'
 #: Three postures held with 0, 1 and 2 kg, two of them near the wrist singularity.
-NEAR_SINGULAR = REPO / 'bags' / 'ident_torque_constants'
+NEAR_SINGULAR = BAGS / 'ident_torque_constants'
 
 
 def calibrate_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:  # type: ignore[type-arg]
@@ -50,11 +49,11 @@ def test_calibration_applies_the_conditioning_guard(capsys: pytest.CaptureFixtur
     The threshold then flags no calibration sample, and is far below the 1.2 x max ||tau_n||
     that the degraded samples alone would set.
     """
-    data = calibrate_json(capsys, str(NEAR_SINGULAR), '--config', str(MOCK))
-    flagged, degraded = flags_on(MOCK, NEAR_SINGULAR, data['paper_threshold'])
+    data = calibrate_json(capsys, str(NEAR_SINGULAR), '--config', str(MOCK_DETECTOR))
+    flagged, degraded = flags_on(MOCK_DETECTOR, NEAR_SINGULAR, data['paper_threshold'])
     assert degraded > 100 and flagged == 0
     assert data['max_gain'] > 100.0
-    cfg = load_detector_config(MOCK)
+    cfg = load_detector_config(MOCK_DETECTOR)
     pipe = build_pipeline(cfg)
     arrays = read_joint_states(NEAR_SINGULAR, None, cfg.joint_names)
     raw = pipe.torques(arrays.position, arrays.velocity, arrays.effort).norm
@@ -65,8 +64,8 @@ def test_whitened_calibration_writes_a_file_the_detector_holds_to(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     """--statistic whitened --write: the file has the covariance; no calibration sample flagged."""
     target = tmp_path / 'detector.yaml'
-    shutil.copy(MOCK, target)
-    bag = REPO / 'bags' / 'free_motion'
+    shutil.copy(MOCK_DETECTOR, target)
+    bag = BAGS / 'free_motion'
     data = calibrate_json(capsys, str(bag), '--config', str(target), '--statistic',
                           'whitened', '--write', str(target), '--rule', 'chi2')
     cfg = load_detector_config(target)
@@ -83,7 +82,7 @@ def test_whitened_calibration_writes_a_file_the_detector_holds_to(
 
 def test_the_chi2_rule_needs_the_whitened_statistic(capsys: pytest.CaptureFixture[str]) -> None:
     """--rule chi2 on the norm statistic exits non-zero with one line naming the rule."""
-    code = cli.main(['calibrate', str(REPO / 'bags' / 'free_motion'), '--config', str(MOCK),
+    code = cli.main(['calibrate', str(BAGS / 'free_motion'), '--config', str(MOCK_DETECTOR),
                      '--rule', 'chi2'])
     err = capsys.readouterr().err.strip().splitlines()
     assert code != 0 and len(err) == 1 and 'rule' in err[0] and 'whitened' in err[0]

@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from repo_files import MOCK_IDENTIFIED, XARM6_URDF
 import yaml
 
 from nullspace_collision.compensation_file import (
@@ -33,15 +34,12 @@ from nullspace_collision.payload_file import (
     save_payloads,
 )
 
-REPO = Path(__file__).resolve().parents[1]
-URDF = REPO / 'config' / 'xarm6.urdf'
-SHIPPED = REPO / 'config' / 'identified' / 'xarm6_mock.yaml'
 K = np.array([10.0, 9.8, 6.6, 6.2, 6.5, 3.85])
 
 
 @pytest.fixture(scope='module')
 def model() -> RobotModel:
-    return RobotModel.from_urdf(URDF)
+    return RobotModel.from_urdf(XARM6_URDF)
 
 
 @pytest.fixture(scope='module')
@@ -187,7 +185,7 @@ def test_fuzzed_files_load_or_raise_config_error(saved: Path, model: RobotModel,
 
 def test_other_kinematics_are_refused(tmp_path: Path, saved: Path) -> None:
     """Parameters identified on the xArm 6 refuse a model with a longer upper arm."""
-    text = URDF.read_text().replace('<origin xyz="0.0535 -0.2845 0.0"',
+    text = XARM6_URDF.read_text().replace('<origin xyz="0.0535 -0.2845 0.0"',
                                     '<origin xyz="0.0535 -0.3045 0.0"')
     other = tmp_path / 'other.urdf'
     other.write_text(text)
@@ -199,16 +197,18 @@ def test_fingerprint_ignores_inertias_but_not_kinematics(tmp_path: Path,
                                                          model: RobotModel) -> None:
     """Changing a link mass keeps the fingerprint; changing a joint origin changes it."""
     heavier = tmp_path / 'heavier.urdf'
-    heavier.write_text(URDF.read_text().replace('<mass value="2.2675"/>', '<mass value="2.5"/>'))
+    heavier.write_text(XARM6_URDF.read_text().replace('<mass value="2.2675"/>',
+                                                      '<mass value="2.5"/>'))
     assert kinematics_fingerprint(RobotModel.from_urdf(heavier)) == kinematics_fingerprint(model)
     moved = tmp_path / 'moved.urdf'
-    moved.write_text(URDF.read_text().replace('xyz="0.0775 0.3425 0.0"', 'xyz="0.0775 0.35 0.0"'))
+    moved.write_text(XARM6_URDF.read_text().replace('xyz="0.0775 0.3425 0.0"',
+                                                    'xyz="0.0775 0.35 0.0"'))
     assert kinematics_fingerprint(RobotModel.from_urdf(moved)) != kinematics_fingerprint(model)
 
 
 def test_shipped_mock_parameters_load_and_fit_the_shipped_urdf(model: RobotModel) -> None:
     """config/identified/xarm6_mock.yaml loads, fits config/xarm6.urdf and gives finite tau_ext."""
-    params = load_compensation(SHIPPED)
+    params = load_compensation(MOCK_IDENTIFIED)
     est = params.estimator(model, 'current')
     assert est.gravity_choice == 'identified'
     tau = est.estimate(np.zeros(6), np.zeros(6), np.zeros(6))
@@ -222,11 +222,11 @@ def test_detector_configuration_uses_the_file(tmp_path: Path) -> None:
 
     cfg = DetectorConfig.from_mapping({
         'effort_unit': 'current', 'torque_constants': [10, 10, 6.4, 6.4, 6.4, 4.0],
-        'gravity_compensation': 'identified', 'gravity_parameters': str(SHIPPED)})
+        'gravity_compensation': 'identified', 'gravity_parameters': str(MOCK_IDENTIFIED)})
     model = build_model(cfg)
     est = build_estimator(cfg, model)
     np.testing.assert_array_equal(est.torque_constants,
-                                  load_compensation(SHIPPED).torque_constants)
+                                  load_compensation(MOCK_IDENTIFIED).torque_constants)
 
 
 # -- payload sidecar ---------------------------------------------------------------------------

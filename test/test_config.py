@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 import pytest
+from repo_files import CONFIG, MOCK_IDENTIFIED
 import yaml
 
 from nullspace_collision.config import (
@@ -31,9 +32,6 @@ from nullspace_collision.core.detector import (
     CollisionDetector,
 )
 from nullspace_collision.exceptions import ConfigError, InvalidValue, NullspaceCollisionError
-
-REPO = Path(__file__).resolve().parents[1]
-MOCK_IDENTIFIED = REPO / 'config' / 'identified' / 'xarm6_mock.yaml'
 
 
 def make(**values: object) -> DetectorConfig:
@@ -285,11 +283,11 @@ def test_missing_file(tmp_path: Path) -> None:
 
 def test_shipped_parameter_file() -> None:
     """config/xarm6_detector.yaml loads, builds and sets the real arm's current input."""
-    config = load_detector_config(REPO / 'config' / 'xarm6_detector.yaml')
+    config = load_detector_config(CONFIG / 'xarm6_detector.yaml')
     assert config.effort_unit == 'current'
     assert config.unused_parameters() == []
     build_pipeline(config)
-    text = (REPO / 'config' / 'xarm6_detector.yaml').read_text(encoding='utf-8')
+    text = (CONFIG / 'xarm6_detector.yaml').read_text(encoding='utf-8')
     assert len(re.findall(r'^\s*threshold\s*:', text, re.MULTILINE)) == 1
 
 

@@ -4,12 +4,12 @@
 from __future__ import annotations
 
 from functools import cache
-from pathlib import Path
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision.core.compensation import FrictionParameters, TorqueEstimator
 from nullspace_collision.core.detector import (
@@ -25,7 +25,6 @@ from nullspace_collision.exceptions import (
     NoStaticRedundancy,
 )
 
-REPO = Path(__file__).resolve().parents[1]
 PAPER_V = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]]).T
 K_TAU = np.array([10.0, 10.0, 6.4, 6.4, 6.4, 4.0])
 #: A noise covariance with correlated joints and unequal scales [N²·m²].
@@ -35,7 +34,7 @@ NOISE_COVARIANCE = np.diag([0.4, 0.5, 0.3, 0.1, 0.1, 0.05]) ** 2 + 0.002
 @cache
 def model() -> RobotModel:
     """Return the shipped xArm 6 with a 7 cm TCP."""
-    return RobotModel.from_urdf(REPO / 'config' / 'xarm6.urdf', tcp_offset=(0.0, 0.0, 0.07))
+    return RobotModel.from_urdf(XARM6_URDF, tcp_offset=(0.0, 0.0, 0.07))
 
 
 def pipeline(*, frame: str = 'base', directions: np.ndarray | None = PAPER_V,

@@ -8,9 +8,10 @@ import math
 from pathlib import Path
 import shlex
 
-from conftest import URDF, example_robot_urdf
+from conftest import example_robot_urdf
 import numpy as np
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision import cli
 from nullspace_collision.commands import excitation as excitation_command
@@ -41,7 +42,7 @@ TOL = 1e-9
 
 @cache
 def xarm6() -> RobotModel:
-    return RobotModel.from_urdf(URDF)
+    return RobotModel.from_urdf(XARM6_URDF)
 
 
 @cache
@@ -324,7 +325,7 @@ def test_command_writes_the_file_and_the_plot(tmp_path: Path, capsys) -> None:
     (['--max-acceleration', '1,2'], '--max-acceleration'),
     (['--tip-frame', 'nope'], '--tip-frame'),
     (['--urdf', 'missing.urdf', '--start', '0'], 'missing.urdf'),
-    (['--urdf', str(URDF)], '--start'),
+    (['--urdf', str(XARM6_URDF)], '--start'),
 ])
 def test_command_rejects_bad_options_with_one_line(tmp_path: Path, capsys, args: list[str],
                                                    option: str) -> None:
@@ -358,7 +359,7 @@ def test_command_comment_reproduces_the_options() -> None:
 @pytest.mark.parametrize('rate', [100, 250])
 def test_shipped_trajectories_follow_the_format_and_the_limits(rate: int) -> None:
     """A shipped file is the default command's, starts at rest and meets the default limits."""
-    path = URDF.parent / 'excitation' / f'xarm6_{rate}hz.csv'
+    path = XARM6_URDF.parent / 'excitation' / f'xarm6_{rate}hz.csv'
     traj = read_trajectory(path)
     assert traj.rate_hz == rate and traj.period == 10.0 and traj.t.size == 10 * rate
     assert traj.comments['command'] == (f'nullspace-collision excitation -o '

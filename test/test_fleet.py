@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from repo_files import BAGS, MOCK_DETECTOR
 
 from nullspace_collision import cli
 from nullspace_collision.bag.reader import read_joint_states
@@ -31,10 +32,7 @@ from nullspace_collision.detector_setup import detector_setup
 from nullspace_collision.exceptions import InvalidValue
 from nullspace_collision.fleet import Outcome, expand_bags, names_one_bag, run_guarded
 
-REPO = Path(__file__).resolve().parents[1]
-BAGS = REPO / 'bags'
 DAY_NS = 86_400 * 1_000_000_000
-MOCK = REPO / 'config' / 'xarm6_mock_detector.yaml'
 
 
 def write_states(source: Path, target: Path, topic: str, shift_ns: int = 0) -> Path:
@@ -262,14 +260,15 @@ def test_calibrating_many_bags_is_calibrating_their_concatenation(
                                first.names, *(np.concatenate([getattr(first, f),
                                                               getattr(second, f)])
                                               for f in ('position', 'velocity', 'effort')))
-    both = cli_json(capsys, 'calibrate', str(a), str(b), '--config', str(MOCK), '--jobs', '1')
-    joined = cli_json(capsys, 'calibrate', str(tmp_path / 'ab'), '--config', str(MOCK))
+    both = cli_json(capsys, 'calibrate', str(a), str(b), '--config', str(MOCK_DETECTOR),
+                    '--jobs', '1')
+    joined = cli_json(capsys, 'calibrate', str(tmp_path / 'ab'), '--config', str(MOCK_DETECTOR))
     for key in ('paper_threshold', 'quantile_threshold', 'max_norm', 'quantile_norm',
                 'mean_norm', 'max_gain'):
         assert both['all'][key] == pytest.approx(joined[key], rel=1e-12), key
     assert both['all']['samples'] == joined['samples'] == len(first) + len(second)
     for bag, row in zip((a, b), both['rows'], strict=True):
-        alone = cli_json(capsys, 'calibrate', str(bag), '--config', str(MOCK))
+        alone = cli_json(capsys, 'calibrate', str(bag), '--config', str(MOCK_DETECTOR))
         assert row['free_max'] == alone['max_norm']
         assert row['suggested_threshold'] == alone['paper_threshold']
         assert row['quantile_threshold'] == alone['quantile_threshold']
@@ -287,12 +286,13 @@ def test_whitened_over_many_bags_estimates_one_covariance(
     from nullspace_collision.config import build_pipeline, load_detector_config
 
     target = tmp_path / 'detector.yaml'
-    shutil.copy(MOCK, target)
+    shutil.copy(MOCK_DETECTOR, target)
     bags = [BAGS / 'free_motion', BAGS / 'pick_and_place_free']
-    data = cli_json(capsys, 'calibrate', *map(str, bags), '--config', str(MOCK), '--statistic',
-                    'whitened', '--rule', 'chi2', '--write', str(target), '--jobs', '1')
+    data = cli_json(capsys, 'calibrate', *map(str, bags), '--config', str(MOCK_DETECTOR),
+                    '--statistic', 'whitened', '--rule', 'chi2', '--write', str(target),
+                    '--jobs', '1')
     written = load_detector_config(target)
-    cfg = calibration_config(config=str(MOCK))
+    cfg = calibration_config(config=str(MOCK_DETECTOR))
     pipeline = build_pipeline(cfg)
     tau = np.concatenate([
         guarded_statistic(pipeline, *(getattr(s, f) for f in ('position', 'velocity',
@@ -311,7 +311,7 @@ def test_nothing_is_written_when_a_bag_fails(fleet_dir: Path, tmp_path: Path,
     """A broken bag: its row says why, the threshold is still shown, the file is not written."""
     target = tmp_path / 'detector.yaml'
     code = cli.main(['calibrate', str(fleet_dir / 'robot1'), str(fleet_dir / 'broken'),
-                     '--write', str(target), '--config', str(MOCK), '--jobs', '2'])
+                     '--write', str(target), '--config', str(MOCK_DETECTOR), '--jobs', '2'])
     out = capsys.readouterr().out
     assert code == 1 and not target.exists()
     assert 'calibrate all 2 bags' in out and 'truncated' in out

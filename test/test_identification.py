@@ -18,6 +18,7 @@ import shutil
 import numpy as np
 import pinocchio as pin
 import pytest
+from repo_files import MOCK_IDENTIFIED, NOMINAL, XARM6_URDF
 
 from nullspace_collision import cli
 from nullspace_collision.calibration import calibration_from_norms
@@ -39,10 +40,6 @@ from nullspace_collision.core.model import RobotModel
 from nullspace_collision.exceptions import InvalidValue
 from nullspace_collision.payload_file import PayloadSegment, save_payloads
 
-REPO = Path(__file__).resolve().parents[1]
-URDF = REPO / 'config' / 'xarm6.urdf'
-SHIPPED = REPO / 'config' / 'identified' / 'xarm6_mock.yaml'
-
 K_TRUE = np.array([10.4, 9.7, 6.72, 6.144, 6.592, 3.8])
 K_NOMINAL = np.array([10.0, 10.0, 6.4, 6.4, 6.4, 4.0])
 S_TRUE = np.array([0.404, 0.454, 0.476, 0.358, 0.303, 0.368])
@@ -55,7 +52,7 @@ RATE = 100.0
 # -- synthetic data ----------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def model() -> RobotModel:
-    return RobotModel.from_urdf(URDF)
+    return RobotModel.from_urdf(XARM6_URDF)
 
 
 @pytest.fixture(scope='module')
@@ -485,7 +482,7 @@ def _pipeline(params: Path | None):  # type: ignore[no-untyped-def]
     from nullspace_collision.compensation_file import identified_overrides
     from nullspace_collision.config import build_pipeline, load_detector_config
 
-    cfg = load_detector_config(REPO / 'config' / 'xarm6_nominal.yaml')
+    cfg = load_detector_config(NOMINAL)
     if params is not None:
         cfg = cfg.with_changes(identified_overrides(params))
     return build_pipeline(cfg)
@@ -512,9 +509,9 @@ def test_calibrated_threshold_detects_the_collision_but_not_the_manipulation(
         capsys: pytest.CaptureFixture[str]) -> None:
     """Calibrated on the contact-free run, the threshold flags 45.5 N on link 6, never 42 N."""
     params_file = tmp_path / 'detector.yaml'
-    shutil.copy(REPO / 'config' / 'xarm6_nominal.yaml', params_file)
+    shutil.copy(NOMINAL, params_file)
     text = params_file.read_text().replace('robot_description_file: xarm6.urdf',
-                                           f'robot_description_file: {URDF}')
+                                           f'robot_description_file: {XARM6_URDF}')
     params_file.write_text(text)
     code = cli.main(['calibrate', str(u_cycles['free_bag']), '--params', str(simulated['out']),
                      '--write', str(params_file)])
@@ -546,7 +543,7 @@ def test_calibrate_leaves_out_ground_truth_collisions(
         capsys: pytest.CaptureFixture[str]) -> None:
     """On the U-cycle bag the ground-truth collision samples are not part of the statistic."""
     code = cli.main(['calibrate', str(u_cycles['u_bag']), '--params', str(simulated['out']),
-                     '--config', str(REPO / 'config' / 'xarm6_nominal.yaml'), '--json'])
+                     '--config', str(NOMINAL), '--json'])
     import json
 
     data = json.loads(capsys.readouterr().out)
@@ -613,8 +610,8 @@ def test_shipped_mock_parameters_are_regenerated_by_the_cli(
     """
     fresh = Path(simulated['out'])  # type: ignore[arg-type]
     if os.environ.get('NULLSPACE_COLLISION_REGENERATE') == '1':
-        shutil.copy(fresh, SHIPPED)
-    shipped = load_compensation(SHIPPED)
+        shutil.copy(fresh, MOCK_IDENTIFIED)
+    shipped = load_compensation(MOCK_IDENTIFIED)
     again = load_compensation(fresh)
     # Tolerances allow for another BLAS; a change of method or data moves far more.
     np.testing.assert_allclose(again.torque_constants, shipped.torque_constants, rtol=1e-7)

@@ -16,6 +16,7 @@ from conftest import example_robot_urdf
 import numpy as np
 import pinocchio as pin
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision import cli
 from nullspace_collision.compensation_file import (
@@ -37,8 +38,6 @@ from nullspace_collision.core.identification import (
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.exceptions import ConfigError, InvalidValue
 
-REPO = Path(__file__).resolve().parents[1]
-URDF = REPO / 'config' / 'xarm6.urdf'
 RATE = 100.0
 K = np.array([10.4, 9.7, 6.72, 6.144, 6.592, 3.8])
 S = np.array([0.404, 0.454, 0.476, 0.358, 0.303, 0.368])
@@ -103,7 +102,7 @@ def currents(truth: RobotModel, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, 
 
 @pytest.fixture(scope='module')
 def model() -> RobotModel:
-    return RobotModel.from_urdf(URDF)
+    return RobotModel.from_urdf(XARM6_URDF)
 
 
 @pytest.fixture(scope='module')
@@ -168,7 +167,7 @@ def test_regressor_times_parameters_is_rnea_with_armature(model: RobotModel,
 @pytest.mark.parametrize('robot', ['xarm6', 'panda'])
 def test_equivalent_model_is_the_base_regressor_exactly(robot: str) -> None:
     """Rnea of the equivalent model = Y_b theta_b + offset (1e-9 relative); M, C, g agree."""
-    m = (RobotModel.from_urdf(URDF) if robot == 'xarm6'
+    m = (RobotModel.from_urdf(XARM6_URDF) if robot == 'xarm6'
          else RobotModel.from_urdf(example_robot_urdf('panda.urdf'), 'panda_link8'))
     b = DynamicBasis.from_model(m)
     rng = np.random.default_rng(11)

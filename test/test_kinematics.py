@@ -10,12 +10,12 @@ path of the null-space projection with its closed-form gain (core/nullspace.py).
 from __future__ import annotations
 
 from functools import cache
-from pathlib import Path
 
 from conftest import example_robot_urdf
 import numpy as np
 import pinocchio as pin
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision.core import kinematics
 from nullspace_collision.core.compensation import IdentifiedGravity
@@ -32,8 +32,6 @@ from nullspace_collision.core.nullspace import (
 )
 from nullspace_collision.exceptions import ConfigError, DimensionMismatch, InvalidValue
 
-REPO = Path(__file__).resolve().parents[1]
-XARM6 = REPO / 'config' / 'xarm6.urdf'
 TOLERANCE = 1e-12
 
 
@@ -76,7 +74,7 @@ def pinocchio_model(name: str) -> pin.Model:
     """Return a pinocchio model by name (gravity along -z except the synthetic tree's)."""
     if name == 'tree':
         return synthetic_tree()
-    paths = {'xarm6': XARM6, 'xarm7': example_robot_urdf('xarm7.urdf'),
+    paths = {'xarm6': XARM6_URDF, 'xarm7': example_robot_urdf('xarm7.urdf'),
              'panda': example_robot_urdf('panda.urdf')}
     model = pin.buildModelFromUrdf(str(paths[name]))
     model.gravity.linear = np.array([0.0, 0.0, -GRAVITY])
@@ -200,7 +198,7 @@ def test_bad_inputs_raise_package_errors() -> None:
 @pytest.mark.parametrize('tcp', [(0.0, 0.0, 0.0), (0.01, -0.02, 0.12)])
 def test_robot_model_batches_equal_per_sample_pinocchio(tcp: tuple[float, float, float]) -> None:
     """RobotModel's vectorised batch paths agree with its per-sample pinocchio path to 1e-12."""
-    model = RobotModel.from_urdf(XARM6, tcp_offset=tcp)
+    model = RobotModel.from_urdf(XARM6_URDF, tcp_offset=tcp)
     rng = np.random.default_rng(6)
     count = max(VECTORISED_MIN_BATCH, VECTORISED_MIN_BATCH_GRAVITY) + 3
     q = random_q(model.model, rng, count)
@@ -217,7 +215,7 @@ def test_robot_model_batches_equal_per_sample_pinocchio(tcp: tuple[float, float,
 
 def test_identified_gravity_batch_equals_per_sample() -> None:
     """IdentifiedGravity's vectorised batch path agrees with its per-sample path to 1e-12."""
-    model = RobotModel.from_urdf(XARM6)
+    model = RobotModel.from_urdf(XARM6_URDF)
     gravity = IdentifiedGravity.from_model(model)
     q = random_q(model.model, np.random.default_rng(7), VECTORISED_MIN_BATCH_GRAVITY + 5)
     batch = gravity.gravity(q)
@@ -228,7 +226,7 @@ def test_identified_gravity_batch_equals_per_sample() -> None:
 
 # -- the projection's LU path and closed-form gain ----------------------------------------------
 def _jacobians(count: int, seed: int) -> np.ndarray:
-    model = RobotModel.from_urdf(XARM6, tcp_offset=(0.0, 0.0, 0.07))
+    model = RobotModel.from_urdf(XARM6_URDF, tcp_offset=(0.0, 0.0, 0.07))
     return model.jacobian(random_q(model.model, np.random.default_rng(seed), count))
 
 

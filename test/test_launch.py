@@ -7,8 +7,8 @@ import ast
 from pathlib import Path
 
 import pytest
+from repo_files import REPO
 
-REPO = Path(__file__).resolve().parents[1]
 LAUNCH = REPO / 'launch' / 'detector.launch.py'
 
 

@@ -10,6 +10,7 @@ from conftest import example_robot_urdf
 import numpy as np
 import pinocchio as pin
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision.core.model import GRAVITY, RobotModel, skew
 from nullspace_collision.core.nullspace import null_space_torque
@@ -19,9 +20,6 @@ from nullspace_collision.exceptions import (
     InvalidValue,
     UnknownName,
 )
-
-REPO = Path(__file__).resolve().parents[1]
-XARM6 = REPO / 'config' / 'xarm6.urdf'
 
 # xArm 6 joint origins (parent -> child at q = 0) and axes, copied from the reference numbers of
 # UFACTORY xarm_description (jazzy, xarm6_default_kinematics.yaml): name, xyz [m], rpy [rad],
@@ -54,9 +52,9 @@ XARM6_LIMITS = (
 def robot(name: str) -> RobotModel:
     """Return a model by name: the shipped xArm 6 or an example-robot-data arm."""
     if name == 'xarm6':
-        return RobotModel.from_urdf(XARM6)
+        return RobotModel.from_urdf(XARM6_URDF)
     if name == 'xarm6_tcp':
-        return RobotModel.from_urdf(XARM6, tcp_offset=(0.01, -0.02, 0.12))
+        return RobotModel.from_urdf(XARM6_URDF, tcp_offset=(0.01, -0.02, 0.12))
     if name == 'xarm7':
         return RobotModel.from_urdf(example_robot_urdf('xarm7.urdf'), tip_frame='link7')
     if name == 'panda_tcp':
@@ -308,7 +306,7 @@ def test_null_space_core_runs_on_other_arms(name: str) -> None:
 def test_unknown_tip_frame_lists_the_valid_ones() -> None:
     """from_urdf with a wrong tip_frame raises UnknownName naming it and listing the frames."""
     with pytest.raises(UnknownName) as info:
-        RobotModel.from_urdf(XARM6, tip_frame='link_tcp')
+        RobotModel.from_urdf(XARM6_URDF, tip_frame='link_tcp')
     message = str(info.value)
     assert "'link_tcp'" in message
     for name in ('link_base', 'link3', 'link_eef'):
@@ -360,7 +358,7 @@ def test_directory_and_static_tip_raise_config_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match='is not a file'):
         RobotModel.from_urdf(tmp_path)
     with pytest.raises(ConfigError, match="tip_frame: 'link_base' is not moved"):
-        RobotModel.from_urdf(XARM6, tip_frame='link_base')
+        RobotModel.from_urdf(XARM6_URDF, tip_frame='link_base')
 
 
 def test_bad_arguments_raise_package_errors() -> None:
@@ -375,7 +373,7 @@ def test_bad_arguments_raise_package_errors() -> None:
     with pytest.raises(InvalidValue, match='offset'):
         model.frame_pose(np.zeros(6), 'link3', (0.0, np.inf, 0.0))
     with pytest.raises(InvalidValue, match='tcp_offset'):
-        RobotModel.from_urdf(XARM6, tcp_offset=(0.0, 0.0))
+        RobotModel.from_urdf(XARM6_URDF, tcp_offset=(0.0, 0.0))
 
 
 def test_batches_keep_their_leading_shape() -> None:
@@ -404,7 +402,7 @@ def test_one_sample_jacobian_is_the_point_jacobian_at_the_tcp(name: str) -> None
 def test_model_keeps_read_only_copies() -> None:
     """tcp_offset and limits are read-only; editing the caller's offset changes nothing."""
     offset = np.array([0.0, 0.0, 0.1])
-    model = RobotModel.from_urdf(XARM6, tcp_offset=offset)
+    model = RobotModel.from_urdf(XARM6_URDF, tcp_offset=offset)
     offset[2] = 5.0
     assert model.tcp_offset[2] == 0.1
     for array in (model.tcp_offset, model.lower, model.upper, model.effort_limit):

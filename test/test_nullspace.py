@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 from functools import cache
-from pathlib import Path
 
 from conftest import example_robot_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from repo_files import XARM6_URDF
 
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.core.nullspace import (
@@ -27,8 +27,6 @@ from nullspace_collision.exceptions import (
     NullspaceCollisionError,
 )
 
-REPO = Path(__file__).resolve().parents[1]
-
 #: Configurations whose TCP Jacobian has a smaller singular value are rejected as near-singular.
 SIGMA_FLOOR = 0.03
 
@@ -37,7 +35,7 @@ SIGMA_FLOOR = 0.03
 def robot(name: str) -> RobotModel:
     """Return the xArm 6 (shipped) or the xArm 7 (example-robot-data) model."""
     if name == 'xarm6':
-        return RobotModel.from_urdf(REPO / 'config' / 'xarm6.urdf', tcp_offset=(0, 0, 0.05))
+        return RobotModel.from_urdf(XARM6_URDF, tcp_offset=(0, 0, 0.05))
     if name == 'xarm7':
         return RobotModel.from_urdf(example_robot_urdf('xarm7.urdf'), tip_frame='link7')
     raise KeyError(name)

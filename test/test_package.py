@@ -19,8 +19,8 @@ import sys
 from typing import Any
 
 import pytest
+from repo_files import REPO, XARM6_URDF
 
-REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'nullspace_collision'
 EXECUTABLES = ('detector', 'mock_xarm', 'replay', 'record', 'nullspace-collision')
 #: What the nodes import at run time (DESIGN.md topics, services and parameters).
@@ -127,7 +127,7 @@ def test_ament_index_marker_and_share_files(prefix: Path) -> None:
     share = prefix / 'share' / PACKAGE
     assert (share / 'package.xml').read_bytes() == (REPO / 'package.xml').read_bytes()
     assert (share / 'config' / 'xarm6.urdf').read_bytes() == (
-        REPO / 'config' / 'xarm6.urdf').read_bytes()
+        XARM6_URDF).read_bytes()
 
 
 def test_every_shared_file_is_installed(prefix: Path) -> None:

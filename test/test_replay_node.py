@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from repo_files import NOMINAL
 
 from nullspace_collision.bag import BagWriter, read_joint_states
 from nullspace_collision.config import build_pipeline, load_detector_config
@@ -26,7 +27,6 @@ from nullspace_collision.detector_setup import write_ros_params
 from nullspace_collision.nodes.replay_node import time_ordered
 from nullspace_collision.sim import Simulator
 
-REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 JOINT_STATES = '/xarm/joint_states'
 TRUTH = '/xarm/mock_xarm/ground_truth/collision'
@@ -96,7 +96,7 @@ def test_replay_drives_the_detector_to_the_offline_norms(sim_bag, tmp_path, ros_
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Bool
 
-    config = load_detector_config(REPO / 'config' / 'xarm6_nominal.yaml')
+    config = load_detector_config(NOMINAL)
     params = write_ros_params(config, tmp_path / 'detector.yaml')
     arrays = read_joint_states(sim_bag, JOINT_STATES, config.joint_names)
     offline = build_pipeline(config).process(arrays.position, arrays.velocity, arrays.effort)

@@ -13,6 +13,7 @@ import shutil
 
 import numpy as np
 import pytest
+from repo_files import BAGS, MOCK_IDENTIFIED
 import yaml
 
 from nullspace_collision import cli
@@ -22,8 +23,6 @@ from nullspace_collision.compensation_file import load_compensation
 from nullspace_collision.detector_setup import detector_setup
 from nullspace_collision.sim import load_scenario
 
-REPO = Path(__file__).resolve().parents[1]
-BAGS = REPO / 'bags'
 README = BAGS / 'README.md'
 ALL = ('/joint_states', '/mock_xarm/command_number', '/mock_xarm/ground_truth/collision',
        '/mock_xarm/ground_truth/manipulation_wrench', '/mock_xarm/ground_truth/collision_wrench')
@@ -169,7 +168,7 @@ def test_identification_bags_reproduce_the_shipped_parameters(tmp_path: Path) ->
                      '--dynamics', str(BAGS / 'ident_dynamics'), '-o', str(out)])
     assert code == 0
     fresh = load_compensation(out)
-    shipped = load_compensation(REPO / 'config' / 'identified' / 'xarm6_mock.yaml')
+    shipped = load_compensation(MOCK_IDENTIFIED)
     np.testing.assert_allclose(fresh.torque_constants, shipped.torque_constants, rtol=1e-7)
     for name in ('s', 'alpha', 'viscous'):
         np.testing.assert_allclose(getattr(fresh.friction, name),
