@@ -58,6 +58,15 @@ def oblique_directions(rng: np.random.Generator, m: int, task_dim: int = 6) -> n
     return rng.normal(size=(task_dim, m)) * rng.uniform(0.1, 10.0, size=m)
 
 
+def random_case(name: str, seed: int, count: int, m: int) -> tuple[
+        RobotModel, np.random.Generator, np.ndarray, np.ndarray, np.ndarray]:
+    """Return (model, rng, q, J(q), V): ``count`` regular postures, ``m`` oblique directions."""
+    model = robot(name)
+    rng = np.random.default_rng(seed)
+    q = regular_configurations(model, rng, count)
+    return model, rng, q, model.jacobian(q), oblique_directions(rng, m)
+
+
 def wrist_singularity(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Return ``q`` with joint5 moved (bisection on det J) onto the wrist singularity nearby."""
     def det(q5: float) -> float:
@@ -89,10 +98,8 @@ def wrist_singularity(model: RobotModel, q: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize('m', [1, 2, 3])
 def test_projector_is_idempotent(name: str, m: int) -> None:
     """P @ P == P for oblique task spaces at random regular configurations."""
-    model = robot(name)
-    rng = np.random.default_rng(100 + m)
-    q = regular_configurations(model, rng, 40)
-    p = null_space_projector(model.jacobian(q), oblique_directions(rng, m))
+    _, _, _, jac, v = random_case(name, 100 + m, 40, m)
+    p = null_space_projector(jac, v)
     scale = np.maximum(1.0, np.linalg.norm(p, axis=(-2, -1)) ** 2)
     err = np.linalg.norm(p @ p - p, axis=(-2, -1))
     assert np.all(err <= 1e-9 * scale)
@@ -102,11 +109,7 @@ def test_projector_is_idempotent(name: str, m: int) -> None:
 @pytest.mark.parametrize('m', [1, 2, 3])
 def test_task_space_forces_give_zero_tau_n(name: str, m: int) -> None:
     """A TCP wrench f = V x in span(V) gives ||tau_n|| <= 1e-9 ||tau||, for oblique V."""
-    model = robot(name)
-    rng = np.random.default_rng(200 + m)
-    q = regular_configurations(model, rng, 60)
-    jac = model.jacobian(q)
-    v = oblique_directions(rng, m)
+    _, rng, q, jac, v = random_case(name, 200 + m, 60, m)
     x = rng.normal(scale=20.0, size=(q.shape[0], m))
     tau = np.einsum('kij,kj->ki', np.swapaxes(jac, -1, -2), (v @ x.T).T)
     tau_n = null_space_torque(jac, tau, v)
@@ -117,11 +120,7 @@ def test_task_space_forces_give_zero_tau_n(name: str, m: int) -> None:
 @pytest.mark.parametrize('m', [1, 2, 3])
 def test_tau_n_does_not_depend_on_the_tool_force(name: str, m: int) -> None:
     """tau_n of collision + tool force equals tau_n of the collision alone (eq. 14)."""
-    model = robot(name)
-    rng = np.random.default_rng(250 + m)
-    q = regular_configurations(model, rng, 30)
-    jac = model.jacobian(q)
-    v = oblique_directions(rng, m)
+    model, rng, q, jac, v = random_case(name, 250 + m, 30, m)
     collision = np.einsum('kji,kj->ki', model.point_jacobian(q, 'link4', (0.02, 0.0, 0.01)),
                           rng.normal(size=(q.shape[0], 6)))
     tool = np.einsum('kji,kj->ki', jac, (v @ rng.normal(size=(m, q.shape[0]))).T)
@@ -137,11 +136,7 @@ def test_tau_n_does_not_depend_on_the_tool_force(name: str, m: int) -> None:
 @pytest.mark.parametrize('m', [1, 2, 3])
 def test_generic_force_at_another_point_is_seen(name: str, frames: list[str], m: int) -> None:
     """A random wrench at a point of another link (or off the TCP) leaves ||tau_n|| > 0."""
-    model = robot(name)
-    rng = np.random.default_rng(300 + m)
-    q = regular_configurations(model, rng, 40)
-    jac = model.jacobian(q)
-    v = oblique_directions(rng, m)
+    model, rng, q, jac, v = random_case(name, 300 + m, 40, m)
     for frame in frames:
         offset = rng.uniform(-0.05, 0.05, size=3)
         jac_c = model.point_jacobian(q, frame, offset)
@@ -442,11 +437,7 @@ def random_covariance(rng: np.random.Generator, n: int) -> np.ndarray:
 @pytest.mark.parametrize('m', [1, 2])
 def test_orthogonal_projection_is_the_least_squares_residual(name: str, m: int) -> None:
     """'orthogonal': P = E - X X^+ (X = J^T V), symmetric, idempotent, gain 1, P X = 0."""
-    model = robot(name)
-    rng = np.random.default_rng(1000 + m)
-    q = regular_configurations(model, rng, 20)
-    v = oblique_directions(rng, m)
-    jac = model.jacobian(q)
+    model, _, _, jac, v = random_case(name, 1000 + m, 20, m)
     proj = NullSpaceProjector(6, model.n, v, projection='orthogonal')
     p, gain = proj.projector_with_gain(jac)
     x = np.swapaxes(jac, -1, -2) @ v
