@@ -14,6 +14,9 @@ configuration, the paper's task direction ``v`` = base y):
 * **Isolation.** 20 N steps at the benchmark's points of links 3–6; on the first sample the
   detector flags, :meth:`DetectionPipeline.isolate` names a link: the rate of the right link,
   and the force magnitude's error.
+* **Identifiability.** Which links a point force could explain each isolation location's
+  contact torque from (a grid of points around every link, noise-free torque): where more than
+  one link does, the joint torques alone cannot tell them apart.
 
 Thresholds: 1.2 x the largest statistic over ``free_motion`` (seed 0, no contact).
 Writes ``bench/results/contact.json``. Run: ``.venv/bin/python bench/contact.py``
@@ -43,10 +46,15 @@ from detection_quality import (
     step_events,
 )
 import numpy as np
+import pinocchio as pin
+from scipy.stats import chi2
 
+from nullspace_collision.arrays import FloatArray
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.detector import DetectionPipeline
+from nullspace_collision.core.isolation import ISOLATION_LEVEL
+from nullspace_collision.core.model import RobotModel
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, sample_program
 
 NAME = 'contact'
@@ -213,6 +221,82 @@ def isolation(threshold: float, seeds: Sequence[int],
     return summary
 
 
+#: half-width of the box of points tried around each link's segment [m] (the arm's radius
+#: and some): the identifiability check asks whether *any* point there explains a torque.
+LINK_BOX = 0.08
+#: points per axis of that box.
+LINK_GRID = 9
+
+
+def _link_points(model: RobotModel) -> dict[str, FloatArray]:
+    """Return, per link (the first BODY frame of each joint), a grid of points in it [m]."""
+    pm = model.model
+    out: dict[str, FloatArray] = {}
+    seen: set[int] = set()
+    for frame in pm.frames:
+        if frame.type != pin.FrameType.BODY or frame.parentJoint in seen or frame.parentJoint == 0:
+            continue
+        j = int(frame.parentJoint)
+        seen.add(j)
+        children = [c for c in range(1, pm.njoints) if pm.parents[c] == j]
+        # the segment from the joint to the next one (or the TCP), in the link frame
+        end = pm.jointPlacements[children[0]].translation if children else \
+            pm.frames[model.frame_id(model.tip_frame)].placement.act(model.tcp_offset)
+        ends = np.array([frame.placement.actInv(np.zeros(3)),
+                         frame.placement.actInv(np.asarray(end, dtype=float))])
+        axes = [np.linspace(lo - LINK_BOX, hi + LINK_BOX, LINK_GRID)
+                for lo, hi in zip(ends.min(axis=0), ends.max(axis=0), strict=True)]
+        grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
+        out[frame.name] = grid
+    return out
+
+
+def identifiability(locations: Sequence[str]) -> dict[str, Any]:
+    """Return, per location, which links a point force could explain its contact torque from.
+
+    The contact torque is computed without noise, J_p^T f at the true point and force (20 N)
+    in the posture halfway through the first step (seed 0). For every link a grid of points
+    around its segment (``LINK_BOX``, ``LINK_GRID``) is fitted as the isolation fits its
+    candidates (whitened least squares, the isolation's noise covariance); a link *explains*
+    the torque when one of its points leaves a squared whitened residual within the
+    isolation's chi-square bound (the hit link's grid includes the true point, so it always
+    does unless the check is wrong). More than one link explaining it means that no method
+    working from the joint torques alone can tell those links apart in that posture.
+    """
+    pipe = build_pipeline(identified_config(1.0))
+    free = simulate(load_scenario('free_motion'), 0)
+    tau_free = pipe.process(free.q, free.dq, free.effort).tau_ext
+    lag = int(round(0.05 * free.rate_hz))
+    sigma = noise_covariance(tau_free[lag:] - tau_free[:-lag])
+    weight = np.linalg.inv(np.linalg.cholesky(sigma))
+    model = pipe.model
+    bound = float(chi2.isf(ISOLATION_LEVEL, max(model.n - 3, 1)))
+    grids = _link_points(model)
+    out: dict[str, Any] = {'chi2_bound': bound, 'box_m': LINK_BOX, 'grid': LINK_GRID,
+                           'locations': {}}
+    for name in locations:
+        link, point, direction = LOCATIONS[name]
+        run = simulate(step_events(link, point, direction, [ISOLATION_FORCE] * 5), 0)
+        a, b = next(iter(segments(run.collision)))
+        q, force = run.q[(a + b) // 2], run.collision_wrench[(a + b) // 2, :3]
+        tau = model.point_jacobian(q, link, point)[:3].T @ force
+        wt = weight @ tau
+        best: dict[str, float] = {}
+        for other, grid in grids.items():
+            if other == link:  # the true point explains it exactly: the check's sanity
+                grid = np.vstack([grid, point])
+            jac = np.stack([model.point_jacobian(q, other, g)[:3] for g in grid])
+            wd = weight @ np.swapaxes(jac, -1, -2)
+            fit = (np.linalg.pinv(wd) @ wt[:, None])[..., 0]
+            res = np.sum((wt - (wd @ fit[..., None])[..., 0]) ** 2, axis=-1)
+            best[other] = float(res.min())
+        out['locations'][name] = {
+            'link': link, 'force_n': force.tolist(), 'tau_nm': tau.tolist(),
+            'min_residual2': best,
+            'links_that_explain': [k for k, v in best.items() if v <= bound]}
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; return 0."""
     parser = bench_parser(__doc__, NAME, Path('(none)'), 'a smoke run: one seed, fewer cases')
@@ -229,6 +313,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         'blind_spot': blind_spot(threshold, seeds),
         'isolation': isolation(threshold, seeds,
                                ISOLATION_LOCATIONS[-2:-1] if args.quick else ISOLATION_LOCATIONS),
+        'identifiability': identifiability(ISOLATION_LOCATIONS[-2:-1] if args.quick
+                                           else ISOLATION_LOCATIONS),
     }
     payload['load_average'] = {'before': before, 'after': load_average()}
     payload['runtime_s'] = round(time.monotonic() - start, 1)
@@ -249,6 +335,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"({r['links']}), |force| error median {r['force_error_n_median']}")
     for key in ('first', 'after_50ms'):
         print(f"isolation ({key}): {iso[key]['right_link']}/{iso[key]['detected']} right links")
+    for name, row in payload['identifiability']['locations'].items():
+        print(f"identifiability {name}: the torque is explained by a point on "
+              f"{', '.join(row['links_that_explain']) or 'no link'}")
     path = save(payload, args.out, NAME)
     print(f'wrote {path}; runtime {payload["runtime_s"]:.0f} s')
     return 0

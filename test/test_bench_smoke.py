@@ -129,4 +129,8 @@ def test_contact_quick(tmp_path: Path) -> None:
     iso = data['isolation']
     assert iso['first']['detected'] == sum(r['detected'] for r in iso['locations'].values())
     assert 0 <= iso['first']['right_link'] <= iso['first']['detected']
+    for row in data['identifiability']['locations'].values():
+        assert row['link'] in row['links_that_explain']  # the true point explains its torque
+        assert row['min_residual2'][row['link']] < 1e-9
+        assert {'link1', 'link6'} <= set(row['min_residual2'])
 
