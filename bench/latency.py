@@ -295,14 +295,16 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
     and domain gets ``count`` messages through its subscription's callback, one at a time
     (no backlog), serialized as the node's raw subscription takes them. Returns the
     callback's cost per message and the cumulative cost of its parts [µs]: reading the
-    message, the pipeline step, and the publishes.
+    message, the pipeline step, and the publishes; beside it the bare relay's work on the same
+    messages (rclpy's deserialization, as its subscription takes them, and its publish).
     """
     import cProfile
     import pstats
 
     import rclpy
     from rclpy.context import Context
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
+    from relay_node import RelayNode
     from sensor_msgs.msg import JointState
 
     from nullspace_collision.config import build_pipeline
@@ -346,6 +348,14 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
             start = clock()
             callback(data, meta)
             plain[k] = (clock() - start) / 1000.0
+        relay = RelayNode(context=context)
+        relayed = np.empty(count)
+        for k in range(200 + count):
+            data = message(k)
+            start = clock()
+            relay.publisher.publish(deserialize_message(data, JointState))
+            relayed[max(k - 200, 0)] = (clock() - start) / 1000.0
+        relay.destroy_node()
         inputs = [(message(k), info()) for k in range(count)]
         profiler = cProfile.Profile()
         profiler.enable()
@@ -373,6 +383,7 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
     return {
         'messages': count,
         'callback_unprofiled': percentiles(plain),
+        'relay_callback_unprofiled': percentiles(relayed),
         'cumulative_us_per_message': cumulative,
         'node_counts': dict(errors),
         'top_self_time_us_per_message': {
@@ -458,7 +469,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"\ndetector callback in-process: p50 {profile['callback_unprofiled']['p50_us']} "
               f"µs, p99 {profile['callback_unprofiled']['p99_us']} µs per message; "
               + ', '.join(f'{k} {v} µs' for k, v in
-                          profile['cumulative_us_per_message'].items()) + ' (profiled)')
+                          profile['cumulative_us_per_message'].items()) + ' (profiled); relay '
+              f"(deserialize and publish): p50 {profile['relay_callback_unprofiled']['p50_us']} "
+              f"µs, p99 {profile['relay_callback_unprofiled']['p99_us']} µs")
     print(f'\nwrote {save(payload, args.out, NAME)}')
     for rate, v in verdict.items():
         print(f"{rate} Hz: p99 ratio {v['p99_ratio']} (target <= {TARGET_RATIO}: "

@@ -114,6 +114,9 @@ def test_latency_quick(tmp_path: Path) -> None:
         for measured in (relay, detector):
             assert measured['p50_us'] <= measured['p99_us'] <= measured['max_us']
     assert data['exit_codes'] == {'detector': 0, 'relay': 0}
+    profile = data['callback_profile']
+    for key in ('callback_unprofiled', 'relay_callback_unprofiled'):
+        assert 0.0 < profile[key]['p50_us'] <= profile[key]['p99_us'] <= profile[key]['max_us']
 
 
 def test_contact_quick(tmp_path: Path) -> None:
