@@ -33,7 +33,7 @@ RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the benchmarks; return non-zero when any failed or is missing."""
+    """Run the benchmarks; return non-zero when any failed, missed a target or is missing."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--only', nargs='+', metavar='NAME',
                         help='run only these scripts (e.g. compute soak)')
@@ -55,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         if code:
             failed.append(label)
     if failed:
-        print(f'failed: {", ".join(failed)}', file=sys.stderr)
+        print(f'exit non-zero (failed, or a target missed): {", ".join(failed)}',
+              file=sys.stderr)
     return 1 if failed else 0
 
 
