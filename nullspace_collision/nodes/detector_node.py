@@ -79,7 +79,6 @@ from typing import Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -102,8 +101,7 @@ from .processing import (
     SampleProcessor,
     output_publisher,
 )
-from .spinning import run_node
-from .startup import init_ros, params_file_problem
+from .startup import init_ros, node_main, params_file_problem
 
 __all__ = [
     'INPUT_QOS',
@@ -441,22 +439,11 @@ class DetectorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``detector`` node; return the process exit code (2: bad configuration)."""
-    problem = init_ros(args)
-    if problem is not None:
-        print(f'{NODE_NAME}: error: {problem}', file=sys.stderr)
-        return 2
-    node = None
-    try:
+    def build() -> tuple[DetectorNode, list[str]]:
         config, unknown = read_detector_config()
-        pipeline = build_pipeline(config)
-        node = DetectorNode(config, pipeline)
-    except NullspaceCollisionError as err:
-        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    if unknown:
-        node.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
-    return run_node(node)
+        return DetectorNode(config, build_pipeline(config)), unknown
+
+    return node_main(NODE_NAME, args, build)
 
 
 if __name__ == '__main__':

@@ -64,20 +64,18 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Int32
 
-from ..exceptions import InvalidValue, NullspaceCollisionError
+from ..exceptions import InvalidValue
 from ..sim import EPOCH_NS, SimSample, Simulator
 from ..values import is_number
 from .conversions import ns_to_stamp
 from .overrides import parameter_overrides
-from .spinning import run_node
-from .startup import init_ros
+from .startup import node_main
 
 __all__ = ['NODE_NAME', 'MockSettings', 'MockXarmNode', 'main', 'read_mock_settings']
 
@@ -409,20 +407,11 @@ class MockXarmNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``mock_xarm`` node; return the process exit code (2: bad parameters)."""
-    problem = init_ros(args)  # checks params files, holds rcl's own log lines of a failure
-    if problem is not None:
-        print(f'{NODE_NAME}: error: {problem}', file=sys.stderr)
-        return 2
-    try:
+    def build() -> tuple[MockXarmNode, list[str]]:
         settings, unknown = read_mock_settings()
-        node = MockXarmNode(settings, settings.simulator())
-    except NullspaceCollisionError as err:
-        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    if unknown:
-        node.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
-    return run_node(node, lambda: node.finished)
+        return MockXarmNode(settings, settings.simulator()), unknown
+
+    return node_main(NODE_NAME, args, build, lambda node: node.finished)
 
 
 if __name__ == '__main__':

@@ -58,6 +58,7 @@ from ..bag import BagWriter
 from ..bag.definitions import message_definition as bundled_definition
 from ..exceptions import InvalidValue, NullspaceCollisionError
 from .spinning import spin_until
+from .startup import NodeArgumentParser
 
 __all__ = [
     'NODE_NAME',
@@ -386,14 +387,9 @@ class RecordNode(Node):
         return text
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> Any:
-        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``record``."""
-    parser = _Parser(prog=NODE_NAME, description=(
+    parser = NodeArgumentParser(prog=NODE_NAME, description=(
         'Record topics into a rosbag2 MCAP bag (metadata.yaml version 9), raw CDR with the '
         'installed message definitions. ROS arguments go after --ros-args.'))
     parser.add_argument('-o', '--output', required=True, metavar='BAG',

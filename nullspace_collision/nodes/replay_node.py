@@ -44,6 +44,7 @@ from ..bag import Bag, open_bag
 from ..exceptions import BagFormatError, InvalidValue, NullspaceCollisionError
 from .conversions import ns_to_stamp
 from .record_node import message_class
+from .startup import NodeArgumentParser
 
 __all__ = ['NODE_NAME', 'ReplayNode', 'main', 'replayable_topics', 'time_ordered']
 
@@ -274,14 +275,9 @@ class ReplayNode(Node):
                 return True
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> Any:
-        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``replay``."""
-    parser = _Parser(prog=NODE_NAME, description=(
+    parser = NodeArgumentParser(prog=NODE_NAME, description=(
         'Play a rosbag2 MCAP bag (directory or .mcap) with its recorded timing, republishing '
         'the stored CDR. ROS arguments go after --ros-args.'))
     parser.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')

@@ -10,19 +10,30 @@ initialises, and returns the reason in one line; every node's ``main`` prints it
 
 from __future__ import annotations
 
+import argparse
 import ast
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import re
 import sys
 from typing import Any
 
 import rclpy
+from rclpy.node import Node
 
-from ..exceptions import YamlFileError
+from ..exceptions import NullspaceCollisionError, YamlFileError
 from ..held_stderr import HeldStderr
 from ..values import load_yaml
+from .spinning import run_node
 
-__all__ = ['init_ros', 'params_file_problem']
+__all__ = ['NodeArgumentParser', 'init_ros', 'node_main', 'params_file_problem']
+
+
+class NodeArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose usage error is one line: ``<prog>: error: ... (see --help)``."""
+
+    def error(self, message: str) -> Any:
+        """Print the usage error in one line and exit with code 2."""
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
 def _params_files(argv: Sequence[str]) -> list[str]:
@@ -111,3 +122,33 @@ def init_ros(args: list[str] | None = None, node_name: str = 'detector') -> str 
     except (RuntimeError, ValueError) as err:  # rclpy's RCLError: malformed --ros-args
         return _rcl_error(err, held.text)
     return None
+
+
+def node_main(node_name: str, args: list[str] | None,
+              build: Callable[[], tuple[Node, Sequence[str]]],
+              done: Callable[[Node], bool] | None = None) -> int:
+    """Initialise rclpy, build a node and spin it; return the process exit code.
+
+    A bad ``--ros-args`` or parameter file (:func:`init_ros`), or a configuration ``build``
+    refuses (a :class:`~nullspace_collision.exceptions.NullspaceCollisionError`), is printed
+    as ``<node>: error: <reason>`` and gives 2; parameters ``build`` did not know are logged.
+
+    Args:
+        node_name: the node's name, for messages.
+        args: the process arguments (None: ``sys.argv``).
+        build: reads the parameters and returns the node and the unknown parameter names.
+        done: stop spinning once this returns true for the node (None: until interrupted).
+    """
+    problem = init_ros(args, node_name)
+    if problem is not None:
+        print(f'{node_name}: error: {problem}', file=sys.stderr)
+        return 2
+    try:
+        node, unknown = build()
+    except NullspaceCollisionError as err:
+        print(f'{node_name}: error: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    if unknown:
+        node.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
+    return run_node(node, None if done is None else lambda: done(node))
