@@ -422,6 +422,18 @@ class NullSpaceProjector:
         for bit on the xArm 6 in the tests); 51 µs per call against 130 µs for the batch path
         on one sample (best of 3 x 20,000 calls, 2-core VM at a load average of 4).
         """
+        parts = self._one_parts(jac)
+        if parts is None:
+            return None
+        x, estimate, gain = parts
+        return Decomposition(self._eye - x @ estimate, np.asarray(gain), x, estimate)
+
+    def _one_parts(self, jac: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
+        """Return ``X`` (n, 1), ``Z`` (1, n) and ``||X|| ||Z||`` of one Jacobian, or None.
+
+        The shared part of :meth:`_decompose_one` and :meth:`split_one`: one regular square
+        Jacobian, one direction; None near a singularity.
+        """
         jac_t = jac.T
         inverse = _regular_inverse(jac_t)
         if inverse is None:
@@ -430,7 +442,7 @@ class NullSpaceProjector:
         estimate = self._estimate_rows @ inverse  # (1, n)
         x = jac_t @ self.directions  # (n, 1)
         gain = math.sqrt(float(x[:, 0] @ x[:, 0]) * float(estimate[0] @ estimate[0]))
-        return Decomposition(self._eye - x @ estimate, np.asarray(gain), x, estimate)
+        return x, estimate, gain
 
     @property
     def splits_one(self) -> bool:
@@ -445,22 +457,17 @@ class NullSpaceProjector:
         direction): :math:`\tau_n = \tau - X (Z \tau)` without forming ``P``, and no
         checks of the Jacobian (the caller's comes from finite joint values). None where
         :meth:`decompose` must be used (another projection, or near a singularity). Equal to
-        ``decompose(jacobian).projector @ tau`` to rounding (tested); 54-56 µs per call
-        against 63 µs for :meth:`decompose` and its two products (median of 21 x 1,000
-        calls, 2-core VM beside a 1 kHz soak).
+        ``decompose(jacobian).projector @ tau`` to rounding (tested); 24 µs per call
+        against 34 µs for :meth:`decompose` and its two products (median of 15 x 5,000
+        calls, 2-core VM). It shares :meth:`_one_parts` with :meth:`_decompose_one`; its
+        own copy of that arithmetic was under 1 µs faster.
         """
-        if not self._one_sample:
+        parts = self._one_parts(jacobian) if self._one_sample else None
+        if parts is None:
             return None
-        jac_t = jacobian.T
-        inverse = _regular_inverse(jac_t)
-        if inverse is None:
-            return None
-        assert self.directions is not None and self._estimate_rows is not None
-        estimate = self._estimate_rows[0] @ inverse  # (n,)
-        x = jac_t @ self.directions[:, 0]  # (n,)
-        force = float(estimate @ tau)
-        gain = math.sqrt(float(x @ x) * float(estimate @ estimate))
-        return tau - force * x, np.array([force]), gain
+        x, estimate, gain = parts
+        force = float(estimate[0] @ tau)
+        return tau - force * x[:, 0], np.array([force]), gain
 
     def _gain(self, jac: FloatArray, proj: FloatArray, pinv_t: FloatArray | None,
               regular: BoolArray | None) -> FloatArray:
