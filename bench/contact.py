@@ -46,14 +46,13 @@ from detection_quality import (
     step_events,
 )
 import numpy as np
-import pinocchio as pin
 from scipy.stats import chi2
 
 from nullspace_collision.arrays import FloatArray
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.detector import DetectionPipeline
-from nullspace_collision.core.isolation import ISOLATION_LEVEL
+from nullspace_collision.core.isolation import ISOLATION_LEVEL, link_frames, segment_end
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, sample_program
 
@@ -229,25 +228,18 @@ LINK_GRID = 9
 
 
 def _link_points(model: RobotModel) -> dict[str, FloatArray]:
-    """Return, per link (the first BODY frame of each joint), a grid of points in it [m]."""
+    """Return, per link (the isolation's), a grid of points around its segment, its frame [m]."""
     pm = model.model
     out: dict[str, FloatArray] = {}
-    seen: set[int] = set()
-    for frame in pm.frames:
-        if frame.type != pin.FrameType.BODY or frame.parentJoint in seen or frame.parentJoint == 0:
+    for j, fid in link_frames(pm).items():
+        if j == 0:
             continue
-        j = int(frame.parentJoint)
-        seen.add(j)
-        children = [c for c in range(1, pm.njoints) if pm.parents[c] == j]
-        # the segment from the joint to the next one (or the TCP), in the link frame
-        end = pm.jointPlacements[children[0]].translation if children else \
-            pm.frames[model.frame_id(model.tip_frame)].placement.act(model.tcp_offset)
+        frame = pm.frames[fid]
         ends = np.array([frame.placement.actInv(np.zeros(3)),
-                         frame.placement.actInv(np.asarray(end, dtype=float))])
+                         frame.placement.actInv(segment_end(model, j))])
         axes = [np.linspace(lo - LINK_BOX, hi + LINK_BOX, LINK_GRID)
                 for lo, hi in zip(ends.min(axis=0), ends.max(axis=0), strict=True)]
-        grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
-        out[frame.name] = grid
+        out[frame.name] = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
     return out
 
 

@@ -42,7 +42,8 @@ from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch
 from .model import RobotModel, skew
 
-__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator', 'difference_covariance']
+__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator', 'difference_covariance', 'link_frames',
+           'segment_end']
 
 #: The probability that noise alone makes the right candidate fail to explain the torque.
 ISOLATION_LEVEL = 1e-3
@@ -109,13 +110,26 @@ def difference_covariance(tau_ext: ArrayLike, quiet: ArrayLike, lag: int) -> Flo
     return np.asarray(cov)
 
 
-def _link_frames(model: pin.Model) -> dict[int, int]:
-    """Return the first BODY frame of every joint (joint id -> frame id)."""
+def link_frames(model: pin.Model) -> dict[int, int]:
+    """Return the first BODY frame of every joint (joint id -> frame id): its link."""
     out: dict[int, int] = {}
     for fid, frame in enumerate(model.frames):
         if frame.type == pin.FrameType.BODY and frame.parentJoint not in out:
             out[int(frame.parentJoint)] = fid
     return out
+
+
+def segment_end(model: RobotModel, joint: int) -> FloatArray:
+    """Return where joint ``joint``'s link ends, in that joint's frame [m], (3,).
+
+    The next joint's origin, or for the last link the TCP.
+    """
+    pm = model.model
+    children = [c for c in range(1, pm.njoints) if pm.parents[c] == joint]
+    if children:
+        return np.asarray(pm.jointPlacements[children[0]].translation, dtype=float)
+    tip = pm.frames[model.frame_id(model.tip_frame)]
+    return np.asarray(tip.placement.act(model.tcp_offset), dtype=float)
 
 
 class ContactIsolator:
@@ -129,18 +143,13 @@ class ContactIsolator:
         self.model = model
         pm = model.model
         self._data = pm.createData()
-        bodies = _link_frames(pm)
+        bodies = link_frames(pm)
         joints: list[int] = []
         points: list[FloatArray] = []
         for j in range(1, pm.njoints):
             origin = np.zeros(3)
             com = np.asarray(pm.inertias[j].lever, dtype=float)
-            children = [c for c in range(1, pm.njoints) if pm.parents[c] == j]
-            if children:
-                end = np.asarray(pm.jointPlacements[children[0]].translation, dtype=float)
-            else:
-                tip = pm.frames[model.frame_id(model.tip_frame)]
-                end = np.asarray(tip.placement.act(model.tcp_offset), dtype=float)
+            end = segment_end(model, j)
             for point in (0.5 * (origin + com), com, 0.5 * (com + end)):
                 if not any(np.allclose(point, p) for k, p in zip(joints, points, strict=True)
                            if k == j):
