@@ -349,12 +349,14 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
             callback(data, meta)
             plain[k] = (clock() - start) / 1000.0
         relay = RelayNode(context=context)
+        for k in range(200):
+            relay.publisher.publish(deserialize_message(message(k), JointState))
         relayed = np.empty(count)
-        for k in range(200 + count):
+        for k in range(count):
             data = message(k)
             start = clock()
             relay.publisher.publish(deserialize_message(data, JointState))
-            relayed[max(k - 200, 0)] = (clock() - start) / 1000.0
+            relayed[k] = (clock() - start) / 1000.0
         relay.destroy_node()
         inputs = [(message(k), info()) for k in range(count)]
         profiler = cProfile.Profile()

@@ -74,9 +74,10 @@ def output_publisher(node: Node, msg_type: Any, topic: str) -> Publisher:
     """Create an output publisher (reliable, ``OUTPUT_DEPTH``) without QoS event handlers.
 
     rclpy gives every publisher two default handlers (incompatible QoS and type), each a
-    waitable that the single-threaded executor visits on every spin: 20 of the detector's 23
-    waitables, for every 1 kHz message. A subscriber whose QoS does not match is still told
-    so by its own middleware; the input's handlers stay.
+    waitable that the single-threaded executor visits on every spin: 18 of the detector's 23
+    waitables (nine publishers; 20 with ``~/test_statistic``), for every 1 kHz message. A
+    subscriber whose QoS does not match is still told so by its own middleware; the input's
+    handlers stay.
     """
     return node.create_publisher(msg_type, topic, OUTPUT_DEPTH, event_callbacks=QUIET_EVENTS)
 
