@@ -11,7 +11,8 @@ import argparse
 from collections.abc import Sequence
 import importlib
 import sys
-from typing import NoReturn
+from types import ModuleType
+from typing import Any, NoReturn
 
 from . import __version__
 from .exceptions import NullspaceCollisionError
@@ -36,6 +37,20 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
+def add_command(subparsers: Any, module: ModuleType) -> argparse.ArgumentParser:
+    """Add the sub-command of a :mod:`nullspace_collision.commands` module; return its parser.
+
+    The command is the module's name with dashes (``paper_table`` -> ``paper-table``); the
+    module gives its ``HELP`` and ``DESCRIPTION``, its options (``add_arguments(parser)``) and
+    what runs it (``command(args) -> int``).
+    """
+    parser = subparsers.add_parser(module.__name__.rsplit('.', 1)[-1].replace('_', '-'),
+                                   help=module.HELP, description=module.DESCRIPTION)
+    module.add_arguments(parser)
+    parser.set_defaults(func=module.command)
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command registered."""
     parser = _Parser(
@@ -45,8 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name in COMMANDS:
-        module = importlib.import_module(f'{__package__}.commands.{name}')
-        module.register(subparsers)
+        add_command(subparsers, importlib.import_module(f'{__package__}.commands.{name}'))
     return parser
 
 

@@ -8,13 +8,14 @@ import json
 
 import pytest
 
+from nullspace_collision.cli import add_command
 from nullspace_collision.commands import simulate
 from nullspace_collision.exceptions import UnknownName
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    simulate.register(parser.add_subparsers(dest='command'))
+    add_command(parser.add_subparsers(dest='command'), simulate)
     return parser.parse_args(['simulate', *argv])
 
 

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Sub-commands of ``nullspace-collision``: each module has ``register(subparsers)``.
+"""Sub-commands of ``nullspace-collision``, one module each.
 
-A module's ``register`` adds its parser and sets ``func`` to a ``command(args) -> int``
-function that holds the logic; :mod:`nullspace_collision.cli` is only the dispatcher.
+A module gives ``HELP`` (one line), ``DESCRIPTION``, ``add_arguments(parser)`` and
+``command(args) -> int``, which holds the logic; :func:`nullspace_collision.cli.add_command`
+makes the sub-command of it, and :mod:`nullspace_collision.cli` only dispatches.
 """

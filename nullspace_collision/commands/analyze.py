@@ -73,12 +73,12 @@ from ..progress import Progress
 from .options import add_dynamics_options, add_fleet_options, dynamics_options
 
 __all__ = [
+    'add_arguments',
     'analyze_bag',
     'command',
     'format_many',
     'format_summary',
     'plot_analysis',
-    'register',
     'run',
     'run_many',
     'summarize',
@@ -392,18 +392,23 @@ def command(args: argparse.Namespace) -> int:
     return run_many(bags, table=args.table, jobs=args.jobs, scheduler=args.scheduler, **common)
 
 
-def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add the ``analyze`` parser to the CLI's sub-parsers."""
-    parser = subparsers.add_parser(
-        'analyze', help='run the detector over bags: events, delays, false alarms, plot',
-        description=(
-            'Runs the detector pipeline (the batch engine, the same numbers as the live '
-            'node) over a rosbag2 recording and reports the detection events and, with the '
-            "mock's ground truth in the bag, each collision's detection delay, the missed "
-            'collisions and the false alarms, and the threshold the paper\'s rule suggests. '
-            'Over several bags (paths, directories of bags, globs), each bag is analysed on '
-            'its own and the result is one table, a row per bag; the exit code is 1 when a '
-            'bag failed (its row says why).'))
+#: One line for ``nullspace-collision --help``.
+HELP = 'run the detector over bags: events, delays, false alarms, plot'
+
+#: The text above the options in ``nullspace-collision analyze --help``.
+DESCRIPTION = (
+    'Runs the detector pipeline (the batch engine, the same numbers as the live '
+    'node) over a rosbag2 recording and reports the detection events and, with the '
+    "mock's ground truth in the bag, each collision's detection delay, the missed "
+    'collisions and the false alarms, and the threshold the paper\'s rule suggests. '
+    'Over several bags (paths, directories of bags, globs), each bag is analysed on '
+    'its own and the result is one table, a row per bag; the exit code is 1 when a '
+    'bag failed (its row says why).'
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``analyze`` options to its parser."""
     parser.add_argument('bags', metavar='BAG', nargs='+',
                         help='rosbag2 bag (directory or .mcap), a directory of bags, or a glob')
     parser.add_argument('--params', metavar='FILE',
@@ -426,5 +431,3 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument('--json', action='store_true', help='print the summary as JSON')
     parser.add_argument('--progress', action='store_true',
                         help='show progress on stderr even when it is not a terminal')
-    parser.set_defaults(func=command)
-    return parser

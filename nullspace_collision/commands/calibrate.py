@@ -74,10 +74,10 @@ from ..progress import Progress
 from .options import add_dynamics_options, add_fleet_options, dynamics_options
 
 __all__ = [
+    'add_arguments',
     'calibrate',
     'command',
     'format_calibration',
-    'register',
     'run',
     'run_many',
     'write_parameters',
@@ -379,20 +379,23 @@ def command(args: argparse.Namespace) -> int:
                     plot=args.plot, progress=True if args.progress else None, **common)
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``calibrate`` parser to the CLI's sub-parsers."""
-    parser = subparsers.add_parser(
-        'calibrate',
-        help='collision threshold from collision-free bags (paper rule and a quantile rule)',
-        description=(
-            "Runs the detector pipeline over a collision-free recording and prints the paper's "
-            'threshold (factor x max ||tau_n||) beside a quantile rule (factor x the '
-            '99.9th percentile); --write puts the chosen one into a detector parameters '
-            'file. Over several bags (paths, directories of bags, globs) the rules apply to '
-            'all their collision-free samples together (one threshold), with each bag\'s own '
-            'figures in a table; the exit code is 1 when a bag failed (nothing is written '
-            'then).'),
-    )
+#: One line for ``nullspace-collision --help``.
+HELP = 'collision threshold from collision-free bags (paper rule and a quantile rule)'
+
+#: The text above the options in ``nullspace-collision calibrate --help``.
+DESCRIPTION = (
+    "Runs the detector pipeline over a collision-free recording and prints the paper's "
+    'threshold (factor x max ||tau_n||) beside a quantile rule (factor x the '
+    '99.9th percentile); --write puts the chosen one into a detector parameters '
+    'file. Over several bags (paths, directories of bags, globs) the rules apply to '
+    'all their collision-free samples together (one threshold), with each bag\'s own '
+    'figures in a table; the exit code is 1 when a bag failed (nothing is written '
+    'then).'
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``calibrate`` options to its parser."""
     parser.add_argument('bags', metavar='BAG', nargs='+',
                         help='collision-free rosbag2 recording (directory or .mcap), a '
                              'directory of them, or a glob')
@@ -433,4 +436,3 @@ def register(subparsers: Any) -> None:
                         help='several bags: show progress on stderr even when it is not a '
                              'terminal')
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
-    parser.set_defaults(func=command)

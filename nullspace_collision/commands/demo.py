@@ -64,9 +64,9 @@ from ..live_recording import LiveRecorder, LiveSample, live_inputs
 from ..supervisor import Child, DomainLease, console_command, ros_environment
 
 __all__ = [
+    'add_arguments',
     'command',
     'format_summary',
-    'register',
     'run_demo',
     'summarize',
 ]
@@ -593,14 +593,20 @@ def _threshold(text: str) -> float:
     return value
 
 
-def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add the ``demo`` parser to ``subparsers``."""
-    parser = subparsers.add_parser(
-        'demo', help='the mock xArm 6 and the detector, live over DDS (loopback)',
-        description='Start the mock xArm 6 and the detector as separate processes on a ROS '
-                    'domain of their own (DDS on loopback), print one line per change of state '
-                    'and the report of analyze over what was received: collisions detected / '
-                    'applied, detection delays, false alarms, flags during manipulation.')
+#: One line for ``nullspace-collision --help``.
+HELP = 'the mock xArm 6 and the detector, live over DDS (loopback)'
+
+#: The text above the options in ``nullspace-collision demo --help``.
+DESCRIPTION = (
+    'Start the mock xArm 6 and the detector as separate processes on a ROS '
+    'domain of their own (DDS on loopback), print one line per change of state '
+    'and the report of analyze over what was received: collisions detected / '
+    'applied, detection delays, false alarms, flags during manipulation.'
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``demo`` options to its parser."""
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help='run length [s] (default: one cycle of the scenario)')
     parser.add_argument('--scenario', default='paper_u_cycle', metavar='NAME',
@@ -619,5 +625,3 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                              'parameters file) in DIR')
     parser.add_argument('--json', action='store_true',
                         help='print the summary as JSON on stdout (live lines on stderr)')
-    parser.set_defaults(func=command)
-    return parser

@@ -47,9 +47,9 @@ from ..excitation import (
 __all__ = [
     'DEFAULT_BOX',
     'DEFAULT_START',
+    'add_arguments',
     'command',
     'plot_excitation',
-    'register',
     'run',
 ]
 
@@ -359,18 +359,21 @@ def command(args: argparse.Namespace) -> int:
     return run(args, args.defaults)
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``excitation`` parser to the CLI's sub-parsers."""
-    parser = subparsers.add_parser(
-        'excitation',
-        help='an excitation trajectory for dynamic identification on a real arm',
-        description=(
-            'Optimises a periodic joint trajectory (a finite Fourier series per joint) that '
-            'starts and ends at rest at the start posture, for the lowest condition number of '
-            'the dynamic identification regressor, inside the joint, speed, acceleration and '
-            'workspace limits; writes one period as a trajectory CSV and a plot beside it. '
-            'Defaults are for the xArm 6.'),
-    )
+#: One line for ``nullspace-collision --help``.
+HELP = 'an excitation trajectory for dynamic identification on a real arm'
+
+#: The text above the options in ``nullspace-collision excitation --help``.
+DESCRIPTION = (
+    'Optimises a periodic joint trajectory (a finite Fourier series per joint) that '
+    'starts and ends at rest at the start posture, for the lowest condition number of '
+    'the dynamic identification regressor, inside the joint, speed, acceleration and '
+    'workspace limits; writes one period as a trajectory CSV and a plot beside it. '
+    'Defaults are for the xArm 6.'
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``excitation`` options to its parser."""
     add = parser.add_argument
     add('-o', '--output', required=True, metavar='FILE', help='trajectory file to write (CSV)')
     add('--urdf', metavar='URDF', help='robot description (default: the shipped xArm 6)')
@@ -417,5 +420,5 @@ def register(subparsers: Any) -> None:
     add('--json', action='store_true', help='print the result as JSON')
     add('--progress', action='store_true',
         help='show the optimiser\'s progress on stderr (default: when it is a terminal)')
-    parser.set_defaults(func=command, defaults=_defaults(parser))
+    parser.set_defaults(defaults=_defaults(parser))
 

@@ -71,11 +71,11 @@ __all__ = [
     'IdentifyResult',
     'Prior',
     'Recording',
+    'add_arguments',
     'command',
     'format_report',
     'identify',
     'load_prior',
-    'register',
     'result_to_dict',
 ]
 
@@ -643,16 +643,19 @@ def command(args: argparse.Namespace) -> int:
                period=args.period)
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``identify`` parser to the CLI's sub-parsers."""
-    parser = subparsers.add_parser(
-        'identify',
-        help='identify friction, torque constants and gravity parameters from bags',
-        description=(
-            "The paper's identification (Okabe and Honda 2026, §4) from rosbag2 recordings of "
-            'joint_states with motor currents. Steps run in the order friction, torque '
-            'constants, gravity; each may run alone, the rest comes from --prior.'),
-    )
+#: One line for ``nullspace-collision --help``.
+HELP = 'identify friction, torque constants and gravity parameters from bags'
+
+#: The text above the options in ``nullspace-collision identify --help``.
+DESCRIPTION = (
+    "The paper's identification (Okabe and Honda 2026, §4) from rosbag2 recordings of "
+    'joint_states with motor currents. Steps run in the order friction, torque '
+    'constants, gravity; each may run alone, the rest comes from --prior.'
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``identify`` options to its parser."""
     parser.add_argument('--friction', metavar='BAG',
                         help='per-joint sinusoids (each joint in turn, the others still)')
     parser.add_argument('--torque-constants', metavar='BAG',
@@ -694,4 +697,3 @@ def register(subparsers: Any) -> None:
                         help='gravity step: and within this time of such a sample [s] '
                              '(default 0.1)')
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
-    parser.set_defaults(func=command)

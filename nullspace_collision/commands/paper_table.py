@@ -26,7 +26,7 @@ from ..core.planar import (
     paper_study,
 )
 
-__all__ = ['command', 'format_table', 'paper_table', 'register', 'study_to_dict']
+__all__ = ['add_arguments', 'command', 'format_table', 'paper_table', 'study_to_dict']
 
 
 def _vec(values: ArrayLike, digits: int | None = None) -> str:
@@ -192,17 +192,18 @@ def command(args: argparse.Namespace) -> int:
     return paper_table(as_json=bool(args.json))
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``paper-table`` parser to the CLI's sub-parsers."""
-    parser = subparsers.add_parser(
-        'paper-table',
-        help="recompute the paper's Table 1 (planar 2-DOF study) on both elbow branches",
-        description=(
-            "Recompute Okabe and Honda (2026) Table 1: the planar 2-link arm's joint torques, "
-            '||tau_n|| and detection results for rf, c1, c2, c3 and rf + c1 on both '
-            'inverse-kinematics branches, plus the exact undetectable (blind-spot) force at '
-            'the c3 point.'
-        ),
-    )
+#: One line for ``nullspace-collision --help``.
+HELP = "recompute the paper's Table 1 (planar 2-DOF study) on both elbow branches"
+
+#: The text above the options in ``nullspace-collision paper-table --help``.
+DESCRIPTION = (
+    "Recompute Okabe and Honda (2026) Table 1: the planar 2-link arm's joint torques, "
+    '||tau_n|| and detection results for rf, c1, c2, c3 and rf + c1 on both '
+    'inverse-kinematics branches, plus the exact undetectable (blind-spot) force at '
+    'the c3 point.'
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``paper-table`` options to its parser."""
     parser.add_argument('--json', action='store_true', help='print the same data as JSON')
-    parser.set_defaults(func=command)

@@ -56,10 +56,10 @@ __all__ = [
     'JOINT_STATES_TOPIC',
     'JOINT_STATE_FRAME',
     'TRUTH_TOPICS',
+    'add_arguments',
     'command',
     'null_space_peaks',
     'plot_run',
-    'register',
     'simulate',
     'summarize',
     'write_bag',
@@ -409,16 +409,20 @@ def _truth_keys(text: str | None) -> list[str] | None:
     return [key.strip() for key in text.split(',') if key.strip()]
 
 
-def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add the ``simulate`` parser to ``subparsers``."""
+#: One line for ``nullspace-collision --help``.
+HELP = 'run a scenario on the simulated xArm 6'
+
+#: The text above the options in ``nullspace-collision simulate --help``.
+DESCRIPTION = 'Run a scenario on the simulated xArm 6 and summarise it.'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``simulate`` options to its parser."""
     try:
         names = ', '.join(scenario_names())
     except NullspaceCollisionError:  # no config directory: the help must still work
         names = 'see config/scenarios'
-    parser = subparsers.add_parser(
-        'simulate', help='run a scenario on the simulated xArm 6',
-        description=f'Run a scenario on the simulated xArm 6 and summarise it. Scenarios: '
-                    f'{names} (or a YAML path).')
+    parser.description = f'{DESCRIPTION} Scenarios: {names} (or a YAML path).'
     parser.add_argument('scenario', metavar='SCENARIO', help='scenario name or YAML file')
     parser.add_argument('--seed', type=int, default=0, help='noise seed (default 0)')
     parser.add_argument('--rate', type=float, default=None, metavar='HZ',
@@ -438,5 +442,3 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help='write the payload sidecar (for identify --payloads)')
     parser.add_argument('--no-noise', action='store_true',
                         help='report exact signals (no noise, quantisation or float32)')
-    parser.set_defaults(func=command)
-    return parser
