@@ -40,7 +40,6 @@ from pathlib import Path
 import resource
 import sys
 import tempfile
-import threading
 import time
 from typing import Any
 
@@ -95,10 +94,11 @@ class Watcher:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
+
+        from nullspace_collision.nodes.spinning import BackgroundSpinner
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -125,16 +125,7 @@ class Watcher:
         if relay:  # taken raw: counting it must not cost this script a JointState decode
             self.subs.append(self.node.create_subscription(
                 JointState, '/relay/joint_states', self._on_relayed, deep, raw=True))
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # the context shut down under the executor
-            pass
+        self.spinner = BackgroundSpinner(self.node)
 
     def _drain(self, index: int) -> int:
         """Return 1 + the messages queued on ``subs[index]`` after a short pause, taken.
@@ -184,8 +175,7 @@ class Watcher:
 
     def close(self) -> None:
         """Stop spinning and shut the context down."""
-        self.executor.shutdown(timeout_sec=5.0)
-        self._thread.join(timeout=10.0)
+        self.spinner.stop()
         self.node.destroy_node()
         self.context.try_shutdown()
 

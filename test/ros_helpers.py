@@ -15,7 +15,6 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 import sys
-import threading
 import time
 from typing import Any
 
@@ -25,7 +24,6 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -33,6 +31,7 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from nullspace_collision.nodes.conversions import joint_state, stamp_to_ns
+from nullspace_collision.nodes.spinning import BackgroundSpinner
 from nullspace_collision.supervisor import Child, DomainLease
 from nullspace_collision.supervisor import ros_environment as ros_env
 
@@ -127,21 +126,11 @@ class Probe:
         if not self.publisher:
             self.subs.append(n.create_subscription(JointState, self.topic, self.inputs.append,
                                                    reliable))
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # the context shut down under the executor
-            pass
+        self.spinner = BackgroundSpinner(self.node)
 
     def close(self) -> None:
         """Stop the executor thread and destroy the probe node."""
-        self.executor.shutdown(timeout_sec=5.0)
-        self._thread.join(timeout=10.0)
+        self.spinner.stop()
         self.node.destroy_node()
 
     # -- waiting ---------------------------------------------------------------------------

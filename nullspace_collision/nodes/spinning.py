@@ -4,12 +4,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+import threading
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-__all__ = ['run_node', 'spin_until']
+__all__ = ['BackgroundSpinner', 'run_node', 'spin_until']
 
 
 def spin_until(executor: Executor, done: Callable[[], bool], period: float = 0.1) -> None:
@@ -62,3 +63,32 @@ def run_node(node: Node, done: Callable[[], bool] | None = None,
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+class BackgroundSpinner:
+    """Spin a node on a single-threaded executor of its own, in a daemon thread.
+
+    For a probe or a benchmark's counting node beside a main thread that publishes and
+    waits: callbacks run in the spinner's thread. :meth:`stop` ends it; the node and its
+    context stay the caller's to destroy.
+
+    Args:
+        node: the node, on any context (the executor takes the node's).
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # the context shut down under the executor
+            pass
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Shut the executor down and wait for the thread (up to ``timeout`` s each)."""
+        self.executor.shutdown(timeout_sec=timeout)
+        self._thread.join(timeout=2 * timeout)
