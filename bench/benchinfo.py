@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import datetime as dt
 import json
 import os
@@ -93,6 +94,26 @@ def bench_parser(doc: str, name: str, plot: Path, quick: str) -> argparse.Argume
     parser.add_argument('--out', help=f'result file (default bench/results/{name}.json)')
     parser.add_argument('--plot', help=f'plot file (default {plot})')
     return parser
+
+
+def finish(name: str, payload: dict[str, Any], args: argparse.Namespace,
+           draw: Callable[[Path], Path] | None = None, plot: Path | None = None) -> int:
+    """End a :func:`bench_parser` benchmark: write the result, draw its plot, say where; 0.
+
+    The plot is drawn on a full run (no ``--out``) or when ``--plot`` names a file.
+
+    Args:
+        name: the result's name (``bench/results/<name>.json``).
+        payload: the result, with ``runtime_s`` and ``load_average``.
+        args: the parsed ``--out`` and ``--plot``.
+        draw: draws the plot to the path it is given and returns it (None: no plot).
+        plot: the default plot file.
+    """
+    print(f'\nwrote {write_result(name, payload, args.out)}')
+    if draw is not None and plot is not None and (args.out is None or args.plot):
+        print(f'wrote {draw(Path(args.plot) if args.plot else plot)}')
+    print(f'runtime {payload["runtime_s"]:.0f} s, load {payload["load_average"]}')
+    return 0
 
 
 def save_figure(fig: Any, path: Path) -> Path:

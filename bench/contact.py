@@ -31,7 +31,7 @@ import sys
 import time
 from typing import Any
 
-from benchinfo import bench_parser
+from benchinfo import bench_parser, finish
 from detection_quality import (
     BLIND_DISTANCE,
     LOCATIONS,
@@ -41,7 +41,6 @@ from detection_quality import (
     gauge_variant,
     identified_config,
     load_average,
-    save,
     segments,
     step_events,
 )
@@ -330,9 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, row in payload['identifiability']['locations'].items():
         print(f"identifiability {name}: the torque is explained by a point on "
               f"{', '.join(row['links_that_explain']) or 'no link'}")
-    path = save(payload, args.out, NAME)
-    print(f'wrote {path}; runtime {payload["runtime_s"]:.0f} s')
-    return 0
+    return finish(NAME, payload, args)
 
 
 if __name__ == '__main__':

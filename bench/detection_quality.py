@@ -32,6 +32,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 import copy
 from dataclasses import dataclass, field
+import functools
 from functools import partial
 import os
 from pathlib import Path
@@ -39,7 +40,7 @@ import sys
 import time
 from typing import Any
 
-from benchinfo import bench_parser, print_table, save_figure, write_result
+from benchinfo import bench_parser, finish, print_table, save_figure, write_result
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -968,13 +969,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     payload['headline'] = headline(payload)
     print_tables(payload, methods)
-    path = save(payload, args.out)
-    print(f'\nwrote {path}')
-    image = Path(args.plot) if args.plot else PLOT
-    if args.out is None or args.plot:
-        print(f'wrote {plot(payload, methods, image)}')
-    print(f'runtime {payload["runtime_s"]:.0f} s, load {payload["load_average"]}')
-    return 0
+    return finish(NAME, payload, args, functools.partial(plot, payload, methods), PLOT)
 
 
 if __name__ == '__main__':

@@ -31,12 +31,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 import copy
 from dataclasses import dataclass
+import functools
 from pathlib import Path
 import sys
 import time
 from typing import Any
 
-from benchinfo import bench_parser, print_table, save_figure
+from benchinfo import bench_parser, finish, print_table, save_figure
 from detection_quality import (
     FACTOR,
     LOCATIONS,
@@ -45,7 +46,6 @@ from detection_quality import (
     identified_config,
     load_average,
     reseeded,
-    save,
     score_run,
 )
 import numpy as np
@@ -346,12 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         **result,
     }
     print_tables(payload)
-    path = save(payload, args.out, NAME)
-    print(f'\nwrote {path}')
-    if args.out is None or args.plot:
-        print(f'wrote {plot(payload, Path(args.plot) if args.plot else PLOT)}')
-    print(f'runtime {payload["runtime_s"]:.0f} s, load {payload["load_average"]}')
-    return 0
+    return finish(NAME, payload, args, functools.partial(plot, payload), PLOT)
 
 
 if __name__ == '__main__':

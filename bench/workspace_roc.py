@@ -45,13 +45,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 import copy
 from dataclasses import dataclass
+import functools
 from pathlib import Path
 import sys
 import time
 from typing import Any
 
-from benchinfo import bench_parser, print_table, save_figure
-from detection_quality import identified_config, load_average, save
+from benchinfo import bench_parser, finish, print_table, save_figure
+from detection_quality import identified_config, load_average
 import numpy as np
 from numpy.typing import NDArray
 
@@ -578,12 +579,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     payload['load_average'] = {'before': before, 'after': load_average()}
     payload['runtime_s'] = round(time.monotonic() - start, 1)
     print_report(payload)
-    path = save(payload, args.out, NAME)
-    print(f'\nwrote {path}')
-    if args.out is None or args.plot:
-        print(f'wrote {plot(payload, Path(args.plot) if args.plot else PLOT)}')
-    print(f"runtime {payload['runtime_s']:.0f} s")
-    return 0
+    return finish(NAME, payload, args, functools.partial(plot, payload), PLOT)
 
 
 if __name__ == '__main__':

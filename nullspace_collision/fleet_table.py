@@ -43,6 +43,7 @@ __all__ = [
     'robot_name',
     'stamp_duration',
     'table_rows',
+    'write_outputs',
     'write_table',
 ]
 
@@ -166,6 +167,32 @@ def write_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
             writer.writerow({k: ('' if v is None else repr(v) if isinstance(v, float) else v)
                              for k, v in record.items()})
     return out
+
+
+def write_outputs(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], *,
+                  table: str | Path | None, plot: str | Path | None,
+                  thresholds: Mapping[str, float], title: str, **plot_options: Any,
+                  ) -> dict[str, str]:
+    """Write the table and the plot a fleet command was asked for.
+
+    Args:
+        rows: the table.
+        columns: its columns (:data:`ANALYZE_COLUMNS`, :data:`CALIBRATE_COLUMNS`).
+        table: the ``.csv`` or ``.json`` to write (:func:`write_table`), or None.
+        plot: the PNG to draw (:func:`plot_fleet`), or None.
+        thresholds: the plot's horizontal lines, label to value.
+        title: the plot's title.
+        **plot_options: more of :func:`plot_fleet`'s keywords (``ylabel``).
+
+    Returns:
+        The written paths under ``'table'`` and ``'plot'``, those asked for only.
+    """
+    written = {}
+    if table is not None:
+        written['table'] = str(write_table(rows, columns, table))
+    if plot is not None:
+        written['plot'] = str(plot_fleet(rows, plot, thresholds, title=title, **plot_options))
+    return written
 
 
 def plot_fleet(rows: Sequence[Mapping[str, Any]], path: str | Path,

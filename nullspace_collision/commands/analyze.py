@@ -61,16 +61,9 @@ from ..core.detector import PAPER_SAFETY_FACTOR, BatchResult
 from ..core.runs import true_runs
 from ..detector_setup import DetectorSetup, detector_setup
 from ..fleet import check_jobs, expand_bags, map_bags, names_one_bag
-from ..fleet_table import (
-    ANALYZE_COLUMNS,
-    check_table,
-    format_table,
-    plot_fleet,
-    table_rows,
-    write_table,
-)
+from ..fleet_table import ANALYZE_COLUMNS, check_table, format_table, table_rows, write_outputs
 from ..progress import Progress
-from .options import add_dynamics_options, add_fleet_options, dynamics_options
+from . import options
 
 __all__ = [
     'add_arguments',
@@ -365,14 +358,12 @@ def run_many(bags: list[str], *, config: str | None = None, params: str | None =
                         samples=lambda row: int(row['samples']))
     rows = table_rows(outcomes, ANALYZE_COLUMNS)
     summary = summarize_many(rows, setup)
-    if table is not None:
-        summary['table'] = str(write_table(rows, ANALYZE_COLUMNS, table))
-    if plot is not None:
-        lines = {'detector threshold': setup.config.threshold}
-        if summary['suggested_threshold'] is not None:
-            lines['1.2 x max over all bags'] = summary['suggested_threshold']['threshold']
-        summary['plot'] = str(plot_fleet(rows, plot, lines, title=(
-            f'analyze {len(rows)} bags: collision-free max of the statistic per bag')))
+    lines = {'detector threshold': setup.config.threshold}
+    if summary['suggested_threshold'] is not None:
+        lines['1.2 x max over all bags'] = summary['suggested_threshold']['threshold']
+    summary.update(write_outputs(
+        rows, ANALYZE_COLUMNS, table=table, plot=plot, thresholds=lines,
+        title=f'analyze {len(rows)} bags: collision-free max of the statistic per bag'))
     if as_json:
         stream.write(json.dumps({'rows': rows, **summary}, indent=2, ensure_ascii=False) + '\n')
     else:
@@ -385,7 +376,8 @@ def command(args: argparse.Namespace) -> int:
     bags = expand_bags(args.bags)
     common = {'config': args.config, 'params': args.params, 'threshold': args.threshold,
               'topic': args.topic, 'plot': args.plot, 'as_json': bool(args.json),
-              'progress': True if args.progress else None, 'dynamics': dynamics_options(args)}
+              'progress': True if args.progress else None,
+              'dynamics': options.dynamics_options(args)}
     if names_one_bag(args.bags, bags) and args.table is None and args.scheduler is None:
         check_jobs(args.jobs)
         return run(bags[0], **common)
@@ -396,23 +388,21 @@ def command(args: argparse.Namespace) -> int:
 HELP = 'run the detector over bags: events, delays, false alarms, plot'
 
 #: The text above the options in ``nullspace-collision analyze --help``.
-DESCRIPTION = (
-    'Runs the detector pipeline (the batch engine, the same numbers as the live '
-    'node) over a rosbag2 recording and reports the detection events and, with the '
-    "mock's ground truth in the bag, each collision's detection delay, the missed "
-    'collisions and the false alarms, and the threshold the paper\'s rule suggests. '
-    'Over several bags (paths, directories of bags, globs), each bag is analysed on '
-    'its own and the result is one table, a row per bag; the exit code is 1 when a '
-    'bag failed (its row says why).'
-)
+DESCRIPTION = """\
+Runs the detector pipeline (the batch engine, the same numbers as the live node) over a rosbag2
+recording and reports the detection events and, with the mock's ground truth in the bag, each
+collision's detection delay, the missed collisions and the false alarms, and the threshold the
+paper's rule suggests. Over several bags (paths, directories of bags, globs), each bag is
+analysed on its own and the result is one table, a row per bag; the exit code is 1 when a bag
+failed (its row says why).
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``analyze`` options to its parser."""
     parser.add_argument('bags', metavar='BAG', nargs='+',
                         help='rosbag2 bag (directory or .mcap), a directory of bags, or a glob')
-    parser.add_argument('--params', metavar='FILE',
-                        help='identified parameters (from identify): use their compensation')
+    options.add_params_option(parser)
     parser.add_argument('--config', metavar='DETECTOR_YAML',
                         help='detector parameters file (default: the shipped '
                              'config/xarm6_detector.yaml, else the mock\'s: '
@@ -420,14 +410,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--threshold', type=float, metavar='X',
                         help='collision threshold [N·m] (default: the file\'s, else the '
                              'paper\'s rule on a simulated collision-free run)')
-    parser.add_argument('--topic', metavar='T', help='JointState topic (default: the only '
-                                                     'one, or the xArm\'s joint_states)')
+    options.add_topic_option(parser)
     parser.add_argument('--plot', metavar='OUT.png',
                         help='draw ||tau_n|| (paper Fig. 7) and |tau_ext| (Fig. 8) to a PNG; '
                              'over several bags, each bag\'s collision-free max over its start '
                              'time with the thresholds')
-    add_dynamics_options(parser)
-    add_fleet_options(parser)
+    options.add_dynamics_options(parser)
+    options.add_fleet_options(parser)
     parser.add_argument('--json', action='store_true', help='print the summary as JSON')
     parser.add_argument('--progress', action='store_true',
                         help='show progress on stderr even when it is not a terminal')

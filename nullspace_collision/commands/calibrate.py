@@ -62,16 +62,9 @@ from ..config import DetectorConfig, load_detector_config
 from ..core.detector import PAPER_SAFETY_FACTOR
 from ..exceptions import ConfigError, InvalidValue
 from ..fleet import Outcome, check_jobs, expand_bags, names_one_bag
-from ..fleet_table import (
-    CALIBRATE_COLUMNS,
-    check_table,
-    format_table,
-    plot_fleet,
-    table_rows,
-    write_table,
-)
+from ..fleet_table import CALIBRATE_COLUMNS, check_table, format_table, table_rows, write_outputs
 from ..progress import Progress
-from .options import add_dynamics_options, add_fleet_options, dynamics_options
+from . import options
 
 __all__ = [
     'add_arguments',
@@ -332,14 +325,11 @@ def run_many(bags: list[str], *, factor: float, quantile: float, params: str | N
         written, also = _write(write, chosen, cfg, params=params, statistic=statistic,
                                dynamics=dynamics)
     unit = '' if cfg.statistic == 'whitened' else ' [N·m]'
-    extra = {}
-    if table is not None:
-        extra['table'] = str(write_table(rows, CALIBRATE_COLUMNS, table))
-    if plot is not None:
-        extra['plot'] = str(plot_fleet(
-            rows, plot, {} if chosen is None else {f'{rule} rule over all bags': chosen},
-            title=f'calibrate {len(rows)} bags: collision-free max of the statistic per bag',
-            ylabel=f'collision-free max of the statistic{unit}'))
+    extra = write_outputs(
+        rows, CALIBRATE_COLUMNS, table=table, plot=plot,
+        thresholds={} if chosen is None else {f'{rule} rule over all bags': chosen},
+        title=f'calibrate {len(rows)} bags: collision-free max of the statistic per bag',
+        ylabel=f'collision-free max of the statistic{unit}')
     if as_json:
         data: dict[str, Any] = {'rows': rows, 'failed': failed, **extra, 'all': None}
         if cal is not None:
@@ -370,7 +360,7 @@ def command(args: argparse.Namespace) -> int:
               'config': args.config, 'write': args.write, 'rule': args.rule,
               'topic': args.topic, 'use_ground_truth': not args.keep_collisions,
               'as_json': bool(args.json), 'statistic': args.statistic,
-              'chi2_level': args.chi2_level, 'dynamics': dynamics_options(args)}
+              'chi2_level': args.chi2_level, 'dynamics': options.dynamics_options(args)}
     if (names_one_bag(args.bags, bags) and args.table is None and args.scheduler is None
             and args.plot is None):
         check_jobs(args.jobs)
@@ -383,15 +373,13 @@ def command(args: argparse.Namespace) -> int:
 HELP = 'collision threshold from collision-free bags (paper rule and a quantile rule)'
 
 #: The text above the options in ``nullspace-collision calibrate --help``.
-DESCRIPTION = (
-    "Runs the detector pipeline over a collision-free recording and prints the paper's "
-    'threshold (factor x max ||tau_n||) beside a quantile rule (factor x the '
-    '99.9th percentile); --write puts the chosen one into a detector parameters '
-    'file. Over several bags (paths, directories of bags, globs) the rules apply to '
-    'all their collision-free samples together (one threshold), with each bag\'s own '
-    'figures in a table; the exit code is 1 when a bag failed (nothing is written '
-    'then).'
-)
+DESCRIPTION = """\
+Runs the detector pipeline over a collision-free recording and prints the paper's threshold
+(factor x max ||tau_n||) beside a quantile rule (factor x the 99.9th percentile); --write puts
+the chosen one into a detector parameters file. Over several bags (paths, directories of bags,
+globs) the rules apply to all their collision-free samples together (one threshold), with each
+bag's own figures in a table; the exit code is 1 when a bag failed (nothing is written then).
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -404,9 +392,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'the paper\'s)')
     parser.add_argument('--quantile', type=float, default=0.999,
                         help='quantile level of the quantile rule (default 0.999)')
-    parser.add_argument('--params', metavar='FILE',
-                        help='identified parameters (from identify): use them for the '
-                             'compensation')
+    options.add_params_option(parser)
     parser.add_argument('--config', metavar='FILE',
                         help='detector parameters file to build the pipeline from (default: '
                              'the --write file if it exists, else the shipped '
@@ -422,13 +408,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--chi2-level', type=float, default=CHI2_LEVEL,
                         help=f'per-sample false-alarm probability of the chi2 rule (default '
                              f'{CHI2_LEVEL:g})')
-    parser.add_argument('--topic', help='JointState topic (default: the only one, or the '
-                                        "xArm's joint_states)")
+    options.add_topic_option(parser)
     parser.add_argument('--keep-collisions', action='store_true',
                         help='do not leave out samples the bag\'s ground truth marks as '
                              'collisions')
-    add_dynamics_options(parser)
-    add_fleet_options(parser)
+    options.add_dynamics_options(parser)
+    options.add_fleet_options(parser)
     parser.add_argument('--plot', metavar='OUT.png',
                         help='several bags: draw each bag\'s collision-free max over its '
                              'start time with the threshold')

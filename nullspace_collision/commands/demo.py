@@ -597,12 +597,12 @@ def _threshold(text: str) -> float:
 HELP = 'the mock xArm 6 and the detector, live over DDS (loopback)'
 
 #: The text above the options in ``nullspace-collision demo --help``.
-DESCRIPTION = (
-    'Start the mock xArm 6 and the detector as separate processes on a ROS '
-    'domain of their own (DDS on loopback), print one line per change of state '
-    'and the report of analyze over what was received: collisions detected / '
-    'applied, detection delays, false alarms, flags during manipulation.'
-)
+DESCRIPTION = """\
+Start the mock xArm 6 and the detector as separate processes on a ROS domain of their own (DDS
+on loopback), print one line per change of state and the report of analyze over what was
+received: collisions detected / applied, detection delays, false alarms, flags during
+manipulation.
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

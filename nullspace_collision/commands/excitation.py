@@ -363,13 +363,12 @@ def command(args: argparse.Namespace) -> int:
 HELP = 'an excitation trajectory for dynamic identification on a real arm'
 
 #: The text above the options in ``nullspace-collision excitation --help``.
-DESCRIPTION = (
-    'Optimises a periodic joint trajectory (a finite Fourier series per joint) that '
-    'starts and ends at rest at the start posture, for the lowest condition number of '
-    'the dynamic identification regressor, inside the joint, speed, acceleration and '
-    'workspace limits; writes one period as a trajectory CSV and a plot beside it. '
-    'Defaults are for the xArm 6.'
-)
+DESCRIPTION = """\
+Optimises a periodic joint trajectory (a finite Fourier series per joint) that starts and ends
+at rest at the start posture, for the lowest condition number of the dynamic identification
+regressor, inside the joint, speed, acceleration and workspace limits; writes one period as a
+trajectory CSV and a plot beside it. Defaults are for the xArm 6.
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

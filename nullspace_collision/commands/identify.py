@@ -66,6 +66,7 @@ from ..core.identification import (
 from ..core.model import RobotModel
 from ..exceptions import BagFormatError, ConfigError, InvalidValue
 from ..payload_file import PayloadSegment, load_payloads, payload_arrays
+from .options import add_topic_option
 
 __all__ = [
     'IdentifyResult',
@@ -647,11 +648,11 @@ def command(args: argparse.Namespace) -> int:
 HELP = 'identify friction, torque constants and gravity parameters from bags'
 
 #: The text above the options in ``nullspace-collision identify --help``.
-DESCRIPTION = (
-    "The paper's identification (Okabe and Honda 2026, §4) from rosbag2 recordings of "
-    'joint_states with motor currents. Steps run in the order friction, torque '
-    'constants, gravity; each may run alone, the rest comes from --prior.'
-)
+DESCRIPTION = """\
+The paper's identification (Okabe and Honda 2026, §4) from rosbag2 recordings of joint_states
+with motor currents. Steps run in the order friction, torque constants, gravity; each may run
+alone, the rest comes from --prior.
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -683,8 +684,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'config/xarm6_nominal.yaml)')
     parser.add_argument('--urdf', metavar='FILE',
                         help='robot description (default: the shipped config/xarm6.urdf)')
-    parser.add_argument('--topic', help='JointState topic (default: the only one, or the '
-                                        "xArm's joint_states)")
+    add_topic_option(parser)
     parser.add_argument('--offset', choices=('model', 'mean'), default='model',
                         help="friction step's gravity offset: 'model' per posture (default) or "
                              "'mean' (the paper's mean current per motion)")

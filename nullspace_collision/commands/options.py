@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ['add_dynamics_options', 'add_fleet_options', 'dynamics_options']
+__all__ = ['add_dynamics_options', 'add_fleet_options', 'add_params_option', 'add_topic_option',
+           'dynamics_options']
 
 
 def dynamics_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -46,3 +47,15 @@ def add_fleet_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--table', metavar='OUT', default=None,
                         help='write the per-bag table to OUT.csv or OUT.json (by suffix; '
                              'Parquet needs pyarrow, not a dependency: convert the CSV)')
+
+
+def add_topic_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--topic``: the JointState topic of the bags read."""
+    parser.add_argument('--topic', metavar='T', help='JointState topic (default: the only one, '
+                                                     "or the xArm's joint_states)")
+
+
+def add_params_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--params``: identified parameters whose compensation the pipeline uses."""
+    parser.add_argument('--params', metavar='FILE',
+                        help='identified parameters (from identify): use their compensation')

@@ -196,12 +196,11 @@ def command(args: argparse.Namespace) -> int:
 HELP = "recompute the paper's Table 1 (planar 2-DOF study) on both elbow branches"
 
 #: The text above the options in ``nullspace-collision paper-table --help``.
-DESCRIPTION = (
-    "Recompute Okabe and Honda (2026) Table 1: the planar 2-link arm's joint torques, "
-    '||tau_n|| and detection results for rf, c1, c2, c3 and rf + c1 on both '
-    'inverse-kinematics branches, plus the exact undetectable (blind-spot) force at '
-    'the c3 point.'
-)
+DESCRIPTION = """\
+Recompute Okabe and Honda (2026) Table 1: the planar 2-link arm's joint torques, ||tau_n|| and
+detection results for rf, c1, c2, c3 and rf + c1 on both inverse-kinematics branches, plus the
+exact undetectable (blind-spot) force at the c3 point.
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

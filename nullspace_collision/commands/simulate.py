@@ -413,7 +413,9 @@ def _truth_keys(text: str | None) -> list[str] | None:
 HELP = 'run a scenario on the simulated xArm 6'
 
 #: The text above the options in ``nullspace-collision simulate --help``.
-DESCRIPTION = 'Run a scenario on the simulated xArm 6 and summarise it.'
+DESCRIPTION = """\
+Run a scenario on the simulated xArm 6 and summarise it.
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
