@@ -45,6 +45,7 @@ from .core.model import RobotModel
 from .core.runs import true_runs
 from .exceptions import BagFormatError, InvalidValue
 from .findings import Analysis, CollisionOutcome, Event, ManipulationPhase
+from .values import is_number
 
 __all__ = [
     'PROCESS_CHUNK',
@@ -387,7 +388,7 @@ def run_engine(pipeline: DetectionPipeline, recording: Recording, *,
     Raises:
         InvalidValue: ``chunk`` < 1.
     """
-    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+    if not is_number(chunk, integer=True) or chunk < 1:
         raise InvalidValue('chunk', chunk, 'a number of samples >= 1')
     total = len(recording)
     parts: list[BatchResult] = []

@@ -28,6 +28,7 @@ from typing import Any
 
 from .exceptions import InvalidValue, NullspaceCollisionError
 from .progress import Progress
+from .values import is_number
 
 __all__ = [
     'WORKER_ENVIRON',
@@ -172,9 +173,9 @@ def check_jobs(jobs: int | None) -> int:
     """
     if jobs is None:
         return default_jobs()
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+    if not is_number(jobs, integer=True) or jobs < 1:
         raise InvalidValue('--jobs', jobs, 'a number of processes >= 1')
-    return jobs
+    return int(jobs)
 
 
 def map_bags(function: Callable[..., Any], bags: Sequence[str], *, jobs: int | None = None,

@@ -23,6 +23,7 @@ from repo_files import MOCK_IDENTIFIED, NOMINAL, XARM6_URDF
 from nullspace_collision import cli
 from nullspace_collision.calibration import calibration_from_norms
 from nullspace_collision.commands.calibrate import write_threshold
+from nullspace_collision.commands.identify import load_prior
 from nullspace_collision.compensation_file import (
     load_compensation,
 )
@@ -37,7 +38,7 @@ from nullspace_collision.core.identification import (
     smoothed_derivative,
 )
 from nullspace_collision.core.model import RobotModel
-from nullspace_collision.exceptions import InvalidValue
+from nullspace_collision.exceptions import ConfigError, InvalidValue
 from nullspace_collision.payload_file import PayloadSegment, save_payloads
 
 K_TRUE = np.array([10.4, 9.7, 6.72, 6.144, 6.592, 3.8])
@@ -600,6 +601,23 @@ def test_cli_identify_refuses_a_friction_bag_without_motion(
     code = cli.main(['identify', '--friction', str(bags['ident_torque_constants'])])  # type: ignore[index]
     err = capsys.readouterr().err
     assert code == 2 and 'sinusoid' in err and 'joint1' in err
+
+
+@pytest.mark.parametrize(('text', 'words'), [
+    (None, ('cannot read', 'No such file')),
+    ('torque_constants: [1, 2\n', ('not valid YAML at line',)),
+])
+def test_prior_that_cannot_be_read_is_one_line_naming_it(
+        model: RobotModel, tmp_path: Path, text: str | None, words: tuple[str, ...]) -> None:
+    """A --prior file that is missing or not YAML is a ConfigError naming --prior and the file."""
+    path = tmp_path / 'prior.yaml'
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_prior(path, model)
+    message = str(info.value)
+    assert message.startswith(f'--prior: {path}: ') and '\n' not in message
+    assert all(word in message for word in words), message
 
 
 def test_shipped_mock_parameters_are_regenerated_by_the_cli(

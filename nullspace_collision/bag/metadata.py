@@ -20,7 +20,8 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 import yaml
 
-from ..exceptions import BagFormatError, InvalidValue
+from ..exceptions import BagFormatError, InvalidValue, YamlFileError
+from ..values import load_yaml
 
 __all__ = ['DEFAULT_QOS', 'BagMetadata', 'TopicMetadata', 'dump_yaml', 'normalize_qos',
            'read_metadata']
@@ -133,15 +134,9 @@ def read_metadata(path: str | Path) -> BagMetadata:
     """
     path = Path(path) / METADATA_FILE if Path(path).is_dir() else Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except (OSError, UnicodeDecodeError) as err:
-        raise BagFormatError(f'{path}: cannot read: {getattr(err, "strerror", 0) or err}') \
-            from err
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        msg = f'{path}: not valid YAML{where}: {getattr(err, "problem", None) or err}'
-        raise BagFormatError(msg) from err
+        doc = load_yaml(path)
+    except YamlFileError as err:
+        raise BagFormatError(str(err)) from err
     info = _get(path, doc if isinstance(doc, Mapping) else {}, ROOT, dict)
     if (version := _get(path, info, 'version', int)) < 4:
         raise BagFormatError(f'{path}: version is {version}, expected 4 to {NEWEST_VERSION} '

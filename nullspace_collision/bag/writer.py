@@ -27,6 +27,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
 from ..exceptions import BagFormatError, DimensionMismatch, InvalidValue
+from ..values import is_number
 from .arrays import BASE_DTYPES
 from .cdr import JOINT_STATE, encode_joint_states
 from .definitions import bag_typestore, jazzy_typestore, message_definition, same_definition
@@ -66,8 +67,7 @@ class _File:
 
 
 def _integer(name: str, value: Any, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or \
-            not low <= int(value) <= high:
+    if not is_number(value, integer=True) or not low <= int(value) <= high:
         raise InvalidValue(name, repr(value), f'an integer in [{low}, {high}]')
     return int(value)
 
@@ -397,10 +397,10 @@ def _to_field(store: Typestore, desc: Any, value: Any, where: str) -> Any:
                 raise InvalidValue(where, repr(value), 'true or false')
             return bool(value)
         if base.startswith('float'):
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+            if not is_number(value):
                 raise InvalidValue(where, repr(value), f'a number ({base})')
             return float(value)
-        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        if not is_number(value, integer=True):
             raise InvalidValue(where, repr(value), f'an integer ({base})')
         return int(value)
     inner, size = detail

@@ -64,6 +64,7 @@ from ..exceptions import ConfigError, InvalidValue
 from ..fleet import Outcome, check_jobs, expand_bags, names_one_bag
 from ..fleet_table import CALIBRATE_COLUMNS, check_table, format_table, table_rows, write_outputs
 from ..progress import Progress
+from ..values import is_number
 from . import options
 
 __all__ = [
@@ -196,7 +197,7 @@ def write_parameters(path: str | Path, values: dict[str, Any]) -> None:
             same = isinstance(got, (list, tuple)) and len(got) == len(value) and all(
                 math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-300)
                 for a, b in zip(got, value, strict=True))
-        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        elif is_number(value):
             same = isinstance(got, (int, float)) and math.isclose(got, value, rel_tol=1e-5)
         else:
             same = key == 'gravity_parameters' or got == value

@@ -62,6 +62,7 @@ from ..detector_setup import DetectorSetup, detector_setup, write_ros_params
 from ..exceptions import ConfigError, InvalidValue
 from ..live_recording import LiveRecorder, LiveSample, live_inputs
 from ..supervisor import Child, DomainLease, console_command, ros_environment
+from ..values import is_number
 
 __all__ = [
     'add_arguments',
@@ -287,7 +288,7 @@ def _plan(duration: float | None, scenario: str, rate_hz: float | None, seed: in
 
     if duration is not None and not (math.isfinite(duration) and duration > 0.0):
         raise InvalidValue('--duration', duration, 'a positive time [s]')
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not is_number(seed, integer=True) or seed < 0:
         raise InvalidValue('--seed', seed, 'a non-negative integer')
     sim = Simulator(scenario, seed=seed, rate_hz=rate_hz)
     rate = sim.rate_hz

@@ -35,7 +35,6 @@ from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
-import yaml
 
 from .. import __version__
 from ..arrays import FloatArray
@@ -64,8 +63,9 @@ from ..core.identification import (
     validate_dynamics,
 )
 from ..core.model import RobotModel
-from ..exceptions import BagFormatError, ConfigError, InvalidValue
+from ..exceptions import BagFormatError, ConfigError, InvalidValue, YamlFileError
 from ..payload_file import PayloadSegment, load_payloads, payload_arrays
+from ..values import load_yaml
 from .options import add_topic_option
 
 __all__ = [
@@ -185,11 +185,9 @@ def load_prior(path: str | Path | None, model: RobotModel) -> Prior:
     if path is not None:
         file = Path(path)
         try:
-            data = yaml.safe_load(file.read_text(encoding='utf-8'))
-        except FileNotFoundError as err:
-            raise ConfigError(f'--prior: {file} does not exist') from err
-        except yaml.YAMLError as err:
-            raise ConfigError(f'--prior: {file} is not valid YAML') from err
+            data = load_yaml(file)
+        except YamlFileError as err:
+            raise ConfigError(f'--prior: {err}') from err
         if isinstance(data, Mapping) and 'format_version' in data:
             params = load_compensation(file)
             params.check_model(model)

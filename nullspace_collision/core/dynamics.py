@@ -48,6 +48,7 @@ import pinocchio as pin
 
 from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch, InvalidValue
+from ..values import is_number
 from .model import RobotModel
 
 __all__ = ['DEFAULT_OBSERVER_GAIN', 'MomentumObserver', 'ObserverState']
@@ -104,8 +105,7 @@ class MomentumObserver:
         self.model = model
         self.gain = gain
         self.max_gap = max_gap
-        if isinstance(delay, bool) or not (isinstance(delay, (int, float))
-                                           and 0.0 <= delay <= 1.0):
+        if not (is_number(delay) and 0.0 <= delay <= 1.0):
             raise InvalidValue('current_delay', delay, 'a delay in [0, 1] s')
         self.delay = float(delay)
         self._delay_ns = round(self.delay * 1e9)
@@ -118,7 +118,7 @@ class MomentumObserver:
 
     @max_gap.setter
     def max_gap(self, value: float) -> None:
-        if isinstance(value, bool) or not (isinstance(value, (int, float)) and value > 0.0):
+        if not (is_number(value) and value > 0.0):
             raise InvalidValue('max_gap', value, 'a positive time [s]')
         self._max_gap = float(value)
         self.max_gap_ns = math.inf if math.isinf(value) else round(value * 1e9)

@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
-import yaml
 
 from ..arrays import FloatArray
 from ..exceptions import ConfigError
+from ..values import is_number, load_yaml
 
 __all__ = ['Fields', 'read_yaml']
 
@@ -27,11 +27,7 @@ def read_yaml(path: Path) -> dict[str, Any]:
     """
     if not path.is_file():
         raise ConfigError(f'{path}: no such file')
-    try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise ConfigError(f'{path}: not valid YAML ({first})') from err
+    data = load_yaml(path)
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise ConfigError(f'{path}: expected a mapping at the top level, got {kind}')
@@ -129,7 +125,7 @@ class Fields:
         """Check that ``value`` (found at ``name``) is a number in range; return it as float."""
         bracket = '(' if low_open else '['
         expected = f'a number in {bracket}{low:g}, {high:g}]' + (f' [{unit}]' if unit else '')
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not is_number(value):
             self.fail(name, value, expected)
         number = float(value)
         below = number <= low if low_open else number < low
@@ -141,7 +137,7 @@ class Fields:
                 high: int = 2**31) -> int:
         """Return an integer in ``[low, high]``."""
         value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        if not is_number(value, integer=True) or not low <= value <= high:
             self.fail(name, value, f'an integer in [{low}, {high}]')
         return int(value)
 
@@ -160,7 +156,7 @@ class Fields:
             expected += f' in [{low:g}, {high:g}]'
         expected += suffix
         if not isinstance(value, (list, tuple)) or len(value) != length or any(
-                isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+                not is_number(v) for v in value):
             got = f'{len(value)} values {value!r}' if isinstance(value, (list, tuple)) else value
             self.fail(name, got, expected)
         arr = np.array(value, dtype=float)

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from ..arrays import FloatArray
 from ..exceptions import ConfigError, InvalidValue
+from ..values import is_number
 from .contact import ContactForces, evaluate_contacts
 from .motion import Trajectory, sample_program
 from .scenario import Scenario, check_rate, load_scenario
@@ -229,7 +230,7 @@ class Simulator:
     def __init__(self, scenario: Scenario | str | Path, *, seed: int = 0,
                  rate_hz: float | None = None, noise: bool = True) -> None:
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        if not is_number(seed, integer=True) or seed < 0:
             raise InvalidValue('seed', seed, 'a non-negative integer')
         self.seed = int(seed)
         self.rate_hz = check_rate(self.scenario.rate_hz if rate_hz is None else rate_hz)
