@@ -23,7 +23,7 @@ import yaml
 from .config import DetectorConfig, load_detector_config, package_root
 from .core.detector import PAPER_SAFETY_FACTOR
 from .exceptions import ConfigError
-from .values import load_yaml
+from .values import is_number, load_yaml
 
 __all__ = [
     'CALIBRATION_SCENARIO',
@@ -146,7 +146,7 @@ def detector_setup(config: str | Path | None = None, identified: str | Path | No
     if changes:
         cfg = cfg.with_changes(changes)
         source += ' with ' + ', '.join(f'{k} {v}' for k, v in changes.items())
-    if isinstance(threshold, int | float):
+    if is_number(threshold):
         cfg = cfg.with_changes({'threshold': float(threshold)})
         return DetectorSetup(cfg, source, '--threshold')
     if threshold is None and identified is None and not changes and sets_threshold(path):

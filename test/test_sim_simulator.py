@@ -239,6 +239,16 @@ def test_rejects_a_rate_without_a_whole_nanosecond_period():
             Simulator('free_motion', rate_hz=rate)
 
 
+@pytest.mark.parametrize(('field', 'kwargs', 'run_for'), [
+    ('seed', {'seed': True}, None), ('seed', {'seed': -1}, None), ('seed', {'seed': 1.5}, None),
+    ('duration', {}, True), ('duration', {}, float('nan')), ('duration', {}, 0.0),
+])
+def test_rejects_a_seed_or_duration_that_is_not_one(field, kwargs, run_for):
+    """A bool is not a seed or a duration, nor is a negative, fractional or NaN value."""
+    with pytest.raises(InvalidValue, match=field):
+        Simulator('free_motion', **kwargs).run(run_for)
+
+
 def test_noise_levels_and_quantisation_are_as_documented():
     """Current noise has the truth's std, currents come in whole mA, q and dq noise as set."""
     sim = Simulator('paper_u_cycle', seed=11)

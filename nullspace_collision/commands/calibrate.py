@@ -198,7 +198,7 @@ def write_parameters(path: str | Path, values: dict[str, Any]) -> None:
                 math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-300)
                 for a, b in zip(got, value, strict=True))
         elif is_number(value):
-            same = isinstance(got, (int, float)) and math.isclose(got, value, rel_tol=1e-5)
+            same = is_number(got) and math.isclose(got, value, rel_tol=1e-5)
         else:
             same = key == 'gravity_parameters' or got == value
         if not same:

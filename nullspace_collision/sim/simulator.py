@@ -351,8 +351,7 @@ class Simulator:
         if duration is None:
             samples = self.scenario.cycles * self.cycle_samples
         else:
-            if not (isinstance(duration, (int, float)) and math.isfinite(duration)
-                    and duration > 0.0):
+            if not (is_number(duration) and math.isfinite(duration) and duration > 0.0):
                 raise InvalidValue('duration', duration, 'a positive time [s]')
             samples = max(1, round(duration * self.rate_hz))
         cycles = math.ceil(samples / self.cycle_samples)
