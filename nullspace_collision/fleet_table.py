@@ -12,10 +12,12 @@ precision: the text table rounds them, the CSV and JSON files do not.
   states; ``free_samples``: those that count as collision-free;
 - ``free_max``: the largest collision-free value of the detector's statistic as its threshold
   sees it (over the conditioning guard: ``||tau_n||`` [N·m], or the whitened statistic);
-  ``suggested_threshold``: the paper's rule on the bag, 1.2 x ``free_max``;
+  ``suggested_threshold``: the paper's rule on the bag, its factor (1.2, or calibrate's
+  ``--factor``) x ``free_max``;
 - ``analyze``: ``events``, and with the mock's ground truth ``collisions``, ``missed`` and
   ``false_alarms``;
-- ``calibrate``: ``quantile_threshold`` (1.2 x the 99.9th percentile), ``max_gain``;
+- ``calibrate``: ``quantile_threshold`` (the factor x the ``--quantile``, the 99.9th
+  percentile by default), ``max_gain``;
 - ``error``: why the bag failed, on one line.
 """
 
@@ -30,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .core.detector import PAPER_SAFETY_FACTOR
 from .exceptions import InvalidValue
 from .fleet import Outcome
 
@@ -60,10 +63,10 @@ _TEXT: Mapping[str, tuple[str, str]] = {
     'bag': ('bag', 's'), 'robot': ('robot', 's'), 'start': ('start (UTC)', 's'),
     'duration_s': ('duration [s]', '.1f'), 'samples': ('samples', 'd'),
     'free_samples': ('free', 'd'), 'free_max': ('free max', '.3f'),
-    'suggested_threshold': ('1.2 x max', '.3f'), 'events': ('events', 'd'),
+    'suggested_threshold': ('{factor:g} x max', '.3f'), 'events': ('events', 'd'),
     'collisions': ('collisions', 'd'), 'missed': ('missed', 'd'),
-    'false_alarms': ('false alarms', 'd'), 'quantile_threshold': ('1.2 x q99.9', '.3f'),
-    'max_gain': ('max gain', '.2f'),
+    'false_alarms': ('false alarms', 'd'),
+    'quantile_threshold': ('{factor:g} x q{percent:g}', '.3f'), 'max_gain': ('max gain', '.2f'),
 }
 
 
@@ -115,10 +118,15 @@ def _cell(value: Any, spec: str) -> str:
     return format(value, spec)
 
 
-def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> list[str]:
-    """Return the text table of ``rows``: aligned columns, a failed bag's error after it."""
+def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], *,
+                 factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999) -> list[str]:
+    """Return the text table of ``rows``: aligned columns, a failed bag's error after it.
+
+    ``factor`` and ``quantile`` are those the rows' thresholds were computed with; the
+    headers say them (``1.2 x max``, ``1.2 x q99.9``).
+    """
     shown = [c for c in columns if c in _TEXT]
-    cells = [[_TEXT[c][0] for c in shown]]
+    cells = [[_TEXT[c][0].format(factor=factor, percent=quantile * 100) for c in shown]]
     cells += [[_cell(row.get(c), _TEXT[c][1]) for c in shown] for row in rows]
     widths = [max(len(line[i]) for line in cells) for i in range(len(shown))]
     lines = []

@@ -275,6 +275,20 @@ def test_calibrating_many_bags_is_calibrating_their_concatenation(
     assert both['all']['paper_threshold'] == max(r['suggested_threshold'] for r in both['rows'])
 
 
+def test_the_table_headers_say_the_factor_and_quantile_used(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """calibrate --factor 1.5 --quantile 0.99: the headers say 1.5 and q99, as the values are."""
+    bags = [str(BAGS / 'free_motion'), str(BAGS / 'collision_only')]
+    args = ['calibrate', *bags, '--config', str(MOCK_DETECTOR), '--jobs', '1',
+            '--factor', '1.5', '--quantile', '0.99']
+    rows = cli_json(capsys, *args)['rows']
+    assert all(r['suggested_threshold'] == pytest.approx(1.5 * r['free_max'], rel=1e-12)
+               for r in rows)
+    assert cli.main(args) == 0
+    header = capsys.readouterr().out.splitlines()[1]
+    assert '1.5 x max' in header and '1.5 x q99 ' in header and '1.2' not in header
+
+
 def test_whitened_over_many_bags_estimates_one_covariance(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """--statistic whitened: one covariance of all bags' samples, written with the threshold.

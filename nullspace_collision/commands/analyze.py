@@ -360,7 +360,8 @@ def run_many(bags: list[str], *, config: str | None = None, params: str | None =
     summary = summarize_many(rows, setup)
     lines = {'detector threshold': setup.config.threshold}
     if summary['suggested_threshold'] is not None:
-        lines['1.2 x max over all bags'] = summary['suggested_threshold']['threshold']
+        lines[f'{PAPER_SAFETY_FACTOR:g} x max over all bags'] = \
+            summary['suggested_threshold']['threshold']
     summary.update(write_outputs(
         rows, ANALYZE_COLUMNS, table=table, plot=plot, thresholds=lines,
         title=f'analyze {len(rows)} bags: collision-free max of the statistic per bag'))

@@ -339,7 +339,8 @@ def run_many(bags: list[str], *, factor: float, quantile: float, params: str | N
                                 'threshold': chosen, 'written': written, 'file': write})
         stream.write(json.dumps(data, indent=2) + '\n')
         return 1 if failed else 0
-    lines = [f'calibrate {len(rows)} bags', *format_table(rows, CALIBRATE_COLUMNS)]
+    lines = [f'calibrate {len(rows)} bags',
+             *format_table(rows, CALIBRATE_COLUMNS, factor=factor, quantile=quantile)]
     if cal is not None:
         text = format_calibration(cal, cfg, f'all {len(rows) - len(failed)} bags', rule,
                                   cfg.debounce_samples, where=_where(outcomes))
