@@ -277,7 +277,7 @@ def test_calibrating_many_bags_is_calibrating_their_concatenation(
 
 def test_the_table_headers_say_the_factor_and_quantile_used(
         capsys: pytest.CaptureFixture[str]) -> None:
-    """calibrate --factor 1.5 --quantile 0.99: the headers say 1.5 and q99, as the values are."""
+    """With --factor 1.5 and --quantile 0.99 the headers say 1.5 and q99, as the values are."""
     bags = [str(BAGS / 'free_motion'), str(BAGS / 'collision_only')]
     args = ['calibrate', *bags, '--config', str(MOCK_DETECTOR), '--jobs', '1',
             '--factor', '1.5', '--quantile', '0.99']
