@@ -34,6 +34,7 @@ from typing import Any
 from benchinfo import bench_parser, finish
 from detection_quality import (
     BLIND_DISTANCE,
+    FACTOR,
     LOCATIONS,
     TCP_GAUGE_PEAK,
     blind_spot_force,
@@ -56,7 +57,6 @@ from nullspace_collision.core.model import RobotModel
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, sample_program
 
 NAME = 'contact'
-FACTOR = 1.2
 SEEDS = (1, 2, 3)
 PRESS_PEAK = 42.0
 #: The last is the largest the simulated arm takes there: 60 N drives joint 3 past its
@@ -296,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     start = time.monotonic()
     before = load_average()
     threshold = calibrate()
-    print(f'threshold {threshold:.3f} N·m (1.2 x max over free_motion)', flush=True)
+    print(f'threshold {threshold:.3f} N·m ({FACTOR:g} x max over free_motion)', flush=True)
     payload: dict[str, Any] = {
         'description': __doc__.split('\n\n')[0],
         'quick': args.quick, 'seeds': list(seeds), 'threshold': threshold,

@@ -32,7 +32,6 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 import copy
 from dataclasses import dataclass, field
-import functools
 from functools import partial
 import os
 from pathlib import Path
@@ -57,7 +56,11 @@ from nullspace_collision.core.baselines import (
     ResidualThresholdDetector,
     calibrate_joint_thresholds,
 )
-from nullspace_collision.core.detector import CollisionDetector, DetectionPipeline
+from nullspace_collision.core.detector import (
+    PAPER_SAFETY_FACTOR,
+    CollisionDetector,
+    DetectionPipeline,
+)
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.core.nullspace import NullSpaceProjector
 from nullspace_collision.exceptions import ConfigError
@@ -75,7 +78,7 @@ REPO = Path(__file__).resolve().parents[1]
 PLOT = REPO / 'docs' / 'img' / 'bench_delay_vs_force.png'
 
 #: The paper's safety factor on the calibration maximum.
-FACTOR = 1.2
+FACTOR = PAPER_SAFETY_FACTOR
 #: Time after a contact ends during which flags are neither detections nor false alarms
 #: (the momentum observer's residual decays with 1/K) [s].
 TAIL = 0.5
@@ -757,7 +760,7 @@ def _delay(row: dict[str, Any]) -> str:
 
 def print_tables(payload: dict[str, Any], methods: Sequence[str]) -> None:
     """Print thresholds, false alarms, detections and the blind spot."""
-    print('\nThresholds (1.2 x calibration maximum; per-joint for the baselines) [N·m]')
+    print(f'\nThresholds ({FACTOR:g} x calibration maximum; per-joint for the baselines) [N·m]')
     rows = []
     for family, cals in payload['thresholds'].items():
         for cal, values in cals.items():
@@ -969,7 +972,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     payload['headline'] = headline(payload)
     print_tables(payload, methods)
-    return finish(NAME, payload, args, functools.partial(plot, payload, methods), PLOT)
+    return finish(NAME, payload, args, partial(plot, payload, methods), PLOT)
 
 
 if __name__ == '__main__':

@@ -52,7 +52,7 @@ import time
 from typing import Any
 
 from benchinfo import bench_parser, finish, print_table, save_figure
-from detection_quality import identified_config, load_average
+from detection_quality import FACTOR, identified_config, load_average
 import numpy as np
 from numpy.typing import NDArray
 
@@ -70,8 +70,6 @@ PLOT = REPO / 'docs' / 'img' / 'workspace_roc.png'
 
 #: The task direction: the tool's force along base z.
 DIRECTION = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-#: The paper's safety factor on the calibration maximum.
-FACTOR = 1.2
 #: A flag this long after a push or press ends still belongs to it [s].
 GRACE = 0.2
 #: Flag runs closer than this are one false-alarm event [s].
@@ -546,7 +544,8 @@ def plot(payload: dict[str, Any], path: Path) -> Path:
     axes[0].legend(fontsize=8, loc='lower right')
     ev = payload['evaluation']
     fig.suptitle(f"random_workspace: {ev['pushes']} hand pushes, {ev['duration_s'] / 60:.0f} "
-                 f"min, threshold multiplier swept (dots: 1.2 x calibration max)", fontsize=10)
+                 f"min, threshold multiplier swept (dots: {FACTOR:g} x calibration max)",
+                 fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     return save_figure(fig, path)
 
