@@ -22,7 +22,7 @@ import yaml
 
 from .config import DetectorConfig, load_detector_config, package_root
 from .core.detector import PAPER_SAFETY_FACTOR
-from .exceptions import ConfigError
+from .exceptions import ConfigError, InvalidValue
 from .values import is_number, load_yaml
 
 __all__ = [
@@ -146,6 +146,8 @@ def detector_setup(config: str | Path | None = None, identified: str | Path | No
     if changes:
         cfg = cfg.with_changes(changes)
         source += ' with ' + ', '.join(f'{k} {v}' for k, v in changes.items())
+    if threshold is not None and threshold != 'auto' and not is_number(threshold):
+        raise InvalidValue('threshold', repr(threshold), "a number [N·m], 'auto' or None")
     if is_number(threshold):
         cfg = cfg.with_changes({'threshold': float(threshold)})
         return DetectorSetup(cfg, source, '--threshold')

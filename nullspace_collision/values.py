@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -26,7 +26,8 @@ from .exceptions import InvalidValue, YamlFileError
 __all__ = ['NumberRange', 'check_number', 'expected_number', 'is_number', 'load_yaml']
 
 
-def is_number(value: Any, *, integer: bool = False) -> bool:
+def is_number(value: Any, *, integer: bool = False,
+              ) -> TypeGuard[int | float | np.integer | np.floating]:
     """Return whether ``value`` is a number (an integer if ``integer``), never a bool.
 
     Args:

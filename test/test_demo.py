@@ -23,6 +23,7 @@ import pytest
 from nullspace_collision.commands.demo import format_summary, summarize
 from nullspace_collision.config import load_detector_config
 from nullspace_collision.detector_setup import detector_setup
+from nullspace_collision.exceptions import InvalidValue
 from nullspace_collision.live_recording import LiveSample
 from nullspace_collision.sim import Simulator
 
@@ -206,6 +207,13 @@ def test_the_automatic_threshold_is_the_paper_rule_on_a_collision_free_run():
     nominal = load_detector_config(Path(__file__).resolve().parents[1] / 'config'
                                    / 'xarm6_nominal.yaml')
     assert setup.config.tcp_offset == nominal.tcp_offset
+
+
+@pytest.mark.parametrize('threshold', [True, 'abc', [1.0]])
+def test_a_threshold_that_is_no_number_nor_auto_is_refused(threshold: object) -> None:
+    """A bool, another word or a list is not a threshold: an error naming it, no calibration."""
+    with pytest.raises(InvalidValue, match='threshold'):
+        detector_setup(threshold=threshold)  # type: ignore[arg-type]
 
 
 def test_the_shipped_mock_parameters_hold_the_calibrated_threshold():
