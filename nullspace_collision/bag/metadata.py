@@ -129,7 +129,7 @@ def read_metadata(path: str | Path) -> BagMetadata:
     """Read a bag's ``metadata.yaml`` (versions 4 to 9), given it or its directory.
 
     Raises:
-        BagFormatError: missing or unreadable file, invalid YAML (with line and column), a
+        BagFormatError: missing or unreadable file, invalid YAML (with the line), a
             required key missing or of the wrong type (names the key), a version before 4.
     """
     path = Path(path) / METADATA_FILE if Path(path).is_dir() else Path(path)

@@ -377,10 +377,11 @@ HELP = 'collision threshold from collision-free bags (paper rule and a quantile 
 #: The text above the options in ``nullspace-collision calibrate --help``.
 DESCRIPTION = """\
 Runs the detector pipeline over a collision-free recording and prints the paper's threshold
-(factor x max ||tau_n||) beside a quantile rule (factor x the 99.9th percentile); --write puts
-the chosen one into a detector parameters file. Over several bags (paths, directories of bags,
-globs) the rules apply to all their collision-free samples together (one threshold), with each
-bag's own figures in a table; the exit code is 1 when a bag failed (nothing is written then).
+(factor x max ||tau_n||) beside a quantile rule (factor x the --quantile, the 99.9th percentile
+by default); --write puts the chosen one into a detector parameters file. Over several bags
+(paths, directories of bags, globs) the rules apply to all their collision-free samples together
+(one threshold), with each bag's own figures in a table; the exit code is 1 when a bag failed
+(nothing is written then).
 """
 
 

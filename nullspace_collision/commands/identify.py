@@ -66,7 +66,7 @@ from ..core.model import RobotModel
 from ..exceptions import BagFormatError, ConfigError, InvalidValue, YamlFileError
 from ..payload_file import PayloadSegment, load_payloads, payload_arrays
 from ..values import load_yaml
-from .options import add_topic_option
+from . import options
 
 __all__ = [
     'IdentifyResult',
@@ -682,7 +682,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'config/xarm6_nominal.yaml)')
     parser.add_argument('--urdf', metavar='FILE',
                         help='robot description (default: the shipped config/xarm6.urdf)')
-    add_topic_option(parser)
+    options.add_topic_option(parser)
     parser.add_argument('--offset', choices=('model', 'mean'), default='model',
                         help="friction step's gravity offset: 'model' per posture (default) or "
                              "'mean' (the paper's mean current per motion)")

@@ -1,5 +1,10 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Spinning a node until it is done or interrupted, safe against shutdown by a signal."""
+"""Spinning a node until it is done or interrupted, safe against shutdown by a signal.
+
+:func:`run_node` is the ``main()`` of a node process; :class:`BackgroundSpinner` spins a
+helper node (a test probe, a benchmark's counter) in a thread beside a main thread that
+publishes and waits.
+"""
 
 from __future__ import annotations
 
@@ -89,6 +94,6 @@ class BackgroundSpinner:
             pass
 
     def stop(self, timeout: float = 5.0) -> None:
-        """Shut the executor down and wait for the thread (up to ``timeout`` s each)."""
+        """Shut the executor down (waiting up to ``timeout`` s), then join the thread (2 x)."""
         self.executor.shutdown(timeout_sec=timeout)
         self._thread.join(timeout=2 * timeout)
