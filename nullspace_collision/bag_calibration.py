@@ -27,6 +27,7 @@ from .analysis import VELOCITY_TIME_CONSTANT
 from .arrays import BoolArray, FloatArray, IntArray
 from .calibration import (
     CHI2_LEVEL,
+    DEFAULT_QUANTILE,
     Calibration,
     calibration_from_norms,
     check_rule,
@@ -170,8 +171,9 @@ def degrees_of_freedom(cfg: DetectorConfig, model: RobotModel,
     return model.n - pipeline.projector.task_rank if cfg.statistic == 'whitened' else None
 
 
-def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999,
-              params: str | None = None, config: str | None = None, topic: str | None = None,
+def calibrate(bag: str | Path, *, factor: float = PAPER_SAFETY_FACTOR,
+              quantile: float = DEFAULT_QUANTILE, params: str | None = None,
+              config: str | None = None, topic: str | None = None,
               use_ground_truth: bool = True, statistic: str | None = None,
               chi2_level: float = CHI2_LEVEL,
               dynamics: dict[str, Any] | None = None) -> tuple[Calibration, DetectorConfig]:
@@ -235,7 +237,7 @@ class BagStatistic:
 
 def bag_statistic(bag: str, progress: Progress | None = None, *, cfg: DetectorConfig,
                   topic: str | None = None, use_ground_truth: bool = True,
-                  factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999,
+                  factor: float = PAPER_SAFETY_FACTOR, quantile: float = DEFAULT_QUANTILE,
                   chi2_level: float = CHI2_LEVEL) -> BagStatistic:
     """Return the collision-free statistic of ``bag`` under ``cfg`` and its own calibration.
 
@@ -266,7 +268,7 @@ def bag_statistic(bag: str, progress: Progress | None = None, *, cfg: DetectorCo
 
 
 def combine(parts: list[BagStatistic], *, factor: float = PAPER_SAFETY_FACTOR,
-            quantile: float = 0.999, dof: int | None = None,
+            quantile: float = DEFAULT_QUANTILE, dof: int | None = None,
             chi2_level: float = CHI2_LEVEL) -> Calibration:
     """Return the rules over every bag's collision-free samples together.
 
@@ -289,7 +291,7 @@ def fleet_covariance(parts: list[BagStatistic]) -> FloatArray:
 
 
 def calibrate_many(bags: Sequence[str], *, factor: float = PAPER_SAFETY_FACTOR,
-                   quantile: float = 0.999, params: str | None = None,
+                   quantile: float = DEFAULT_QUANTILE, params: str | None = None,
                    config: str | None = None, topic: str | None = None,
                    use_ground_truth: bool = True, statistic: str | None = None,
                    chi2_level: float = CHI2_LEVEL, dynamics: dict[str, Any] | None = None,

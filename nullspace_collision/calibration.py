@@ -32,13 +32,16 @@ from .core.detector import PAPER_SAFETY_FACTOR, DetectionPipeline
 from .core.runs import true_runs
 from .exceptions import InvalidValue
 
-__all__ = ['CHI2_LEVEL', 'Calibration', 'calibration_from_norms', 'check_rule',
+__all__ = ['CHI2_LEVEL', 'DEFAULT_QUANTILE', 'Calibration', 'calibration_from_norms', 'check_rule',
            'chi2_threshold', 'covariance_from_moment', 'guarded_statistic', 'noise_covariance',
            'settled']
 
 
 #: Default per-sample false-alarm probability of the chi-square rule [-].
 CHI2_LEVEL = 1e-6
+
+#: Default level of the quantile rule: the 99.9th percentile [-].
+DEFAULT_QUANTILE = 0.999
 
 #: Observer time constants after a contact before a sample counts as collision-free again
 #: (the residual of a contact decays as exp(-K t): 0.7 % of it is left after 5 of them).
@@ -229,7 +232,7 @@ def chi2_threshold(dof: int, level: float = CHI2_LEVEL) -> float:
 
 
 def calibration_from_norms(t: Any, norms: Any, *, factor: float = PAPER_SAFETY_FACTOR,
-                           quantile: float = 0.999, gain: Any | None = None,
+                           quantile: float = DEFAULT_QUANTILE, gain: Any | None = None,
                            excluded: int = 0, dof: int | None = None,
                            chi2_level: float = CHI2_LEVEL) -> Calibration:
     """Return both threshold rules for the norms ``||tau_n||`` of a collision-free run.

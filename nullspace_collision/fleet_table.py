@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .calibration import DEFAULT_QUANTILE
 from .core.detector import PAPER_SAFETY_FACTOR
 from .exceptions import InvalidValue
 from .fleet import Outcome
@@ -119,7 +120,8 @@ def _cell(value: Any, spec: str) -> str:
 
 
 def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], *,
-                 factor: float = PAPER_SAFETY_FACTOR, quantile: float = 0.999) -> list[str]:
+                 factor: float = PAPER_SAFETY_FACTOR, quantile: float = DEFAULT_QUANTILE,
+                 ) -> list[str]:
     """Return the text table of ``rows``: aligned columns, a failed bag's error after it.
 
     ``factor`` and ``quantile`` are those the rows' thresholds were computed with; the

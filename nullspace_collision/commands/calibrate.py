@@ -56,7 +56,7 @@ import sys
 from typing import Any, TextIO
 
 from ..bag_calibration import calibrate, calibrate_many
-from ..calibration import CHI2_LEVEL, Calibration
+from ..calibration import CHI2_LEVEL, DEFAULT_QUANTILE, Calibration
 from ..compensation_file import identified_overrides
 from ..config import DetectorConfig, load_detector_config
 from ..core.detector import PAPER_SAFETY_FACTOR
@@ -393,8 +393,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--factor', type=float, default=PAPER_SAFETY_FACTOR,
                         help=f'safety factor on the statistic (default {PAPER_SAFETY_FACTOR:g}, '
                              'the paper\'s)')
-    parser.add_argument('--quantile', type=float, default=0.999,
-                        help='quantile level of the quantile rule (default 0.999)')
+    parser.add_argument('--quantile', type=float, default=DEFAULT_QUANTILE,
+                        help=f'quantile level of the quantile rule (default {DEFAULT_QUANTILE:g})')
     options.add_params_option(parser)
     parser.add_argument('--config', metavar='FILE',
                         help='detector parameters file to build the pipeline from (default: '
