@@ -17,6 +17,8 @@ from typing import Any, NoReturn
 from . import __version__
 from .exceptions import NullspaceCollisionError
 
+__all__ = ['COMMANDS', 'OneLineParser', 'add_command', 'build_parser', 'main']
+
 #: Modules of :mod:`nullspace_collision.commands`, one per sub-command, in help order.
 COMMANDS: tuple[str, ...] = (
     'paper_table',
@@ -29,8 +31,11 @@ COMMANDS: tuple[str, ...] = (
 )
 
 
-class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose usage errors are one line on stderr (exit code 2)."""
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr (exit code 2).
+
+    The parser of this command line and of the ``record`` and ``replay`` nodes.
+    """
 
     def error(self, message: str) -> NoReturn:
         """Print one line naming the problem and exit with code 2."""
@@ -53,7 +58,7 @@ def add_command(subparsers: Any, module: ModuleType) -> argparse.ArgumentParser:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command registered."""
-    parser = _Parser(
+    parser = OneLineParser(
         prog='nullspace-collision',
         description='Sensorless collision detection robust to manipulation forces (xArm 6).',
     )

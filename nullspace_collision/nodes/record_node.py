@@ -56,9 +56,9 @@ from rosbags.typesys import get_types_from_msg
 
 from ..bag import BagWriter
 from ..bag.definitions import message_definition as bundled_definition
+from ..cli import OneLineParser
 from ..exceptions import InvalidValue, NullspaceCollisionError
 from .spinning import spin_until
-from .startup import NodeArgumentParser
 
 __all__ = [
     'NODE_NAME',
@@ -389,7 +389,7 @@ class RecordNode(Node):
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``record``."""
-    parser = NodeArgumentParser(prog=NODE_NAME, description=(
+    parser = OneLineParser(prog=NODE_NAME, description=(
         'Record topics into a rosbag2 MCAP bag (metadata.yaml version 9), raw CDR with the '
         'installed message definitions. ROS arguments go after --ros-args.'))
     parser.add_argument('-o', '--output', required=True, metavar='BAG',

@@ -41,10 +41,10 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..bag import Bag, open_bag
+from ..cli import OneLineParser
 from ..exceptions import BagFormatError, InvalidValue, NullspaceCollisionError
 from .conversions import ns_to_stamp
 from .record_node import message_class
-from .startup import NodeArgumentParser
 
 __all__ = ['NODE_NAME', 'ReplayNode', 'main', 'replayable_topics', 'time_ordered']
 
@@ -277,7 +277,7 @@ class ReplayNode(Node):
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``replay``."""
-    parser = NodeArgumentParser(prog=NODE_NAME, description=(
+    parser = OneLineParser(prog=NODE_NAME, description=(
         'Play a rosbag2 MCAP bag (directory or .mcap) with its recorded timing, republishing '
         'the stored CDR. ROS arguments go after --ros-args.'))
     parser.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')

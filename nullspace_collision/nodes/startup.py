@@ -10,7 +10,6 @@ initialises, and returns the reason in one line; every node's ``main`` prints it
 
 from __future__ import annotations
 
-import argparse
 import ast
 from collections.abc import Callable, Sequence
 import re
@@ -25,15 +24,7 @@ from ..held_stderr import HeldStderr
 from ..values import load_yaml
 from .spinning import run_node
 
-__all__ = ['NodeArgumentParser', 'init_ros', 'node_main', 'params_file_problem']
-
-
-class NodeArgumentParser(argparse.ArgumentParser):
-    """An argparse parser whose usage error is one line: ``<prog>: error: ... (see --help)``."""
-
-    def error(self, message: str) -> Any:
-        """Print the usage error in one line and exit with code 2."""
-        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+__all__ = ['init_ros', 'node_main', 'params_file_problem']
 
 
 def _params_files(argv: Sequence[str]) -> list[str]:
