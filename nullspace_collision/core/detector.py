@@ -389,7 +389,7 @@ class DetectionPipeline:
             if stamps_ns is None:
                 raise InvalidValue('stamp', 'missing',
                                    "each sample's stamp [ns] with dynamics 'momentum_observer'")
-            if qa.ndim == 1:
+            if one:
                 state = self.observer.advance(int(np.asarray(stamps_ns).reshape(-1)[0]), qa,
                                               dqa, tau_ext, self.observer.state)
                 tau_ext = state.residual.copy()
