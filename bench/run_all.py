@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmarks; return non-zero when any failed, missed a target or is missing."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--only', nargs='+', metavar='NAME',
+                        choices=sorted({Path(name).stem for name, _ in RUNS}),
                         help='run only these scripts (e.g. compute soak)')
     args = parser.parse_args(argv)
     failed = []
