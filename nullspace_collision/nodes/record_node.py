@@ -19,8 +19,9 @@ that never appeared and keeps looking for them while it records). Subscriptions 
   publisher is, transient-local only when every publisher is.
 
 The bag is written through :class:`~nullspace_collision.bag.BagWriter` (``metadata.yaml``
-version 9). Recording stops on Ctrl-C or SIGTERM, or after ``--duration``; the bag is then
-closed cleanly (``metadata.yaml`` written). Topic names are resolved like a node's: relative
+version 9). Recording stops on Ctrl-C or SIGTERM, or after ``--duration``; the messages
+that have already arrived are then written (up to :data:`DRAIN_LIMIT`) and the bag is closed
+cleanly (``metadata.yaml`` written). Topic names are resolved like a node's: relative
 names take the node's namespace (``-r __ns:=/xarm``).
 
 Exit codes: 0 when something was recorded, 1 when none of the topics ever appeared, 2 on a
@@ -35,13 +36,14 @@ from dataclasses import dataclass
 import importlib
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -49,6 +51,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import Nodetype
@@ -83,6 +86,10 @@ POLL_PERIOD = 0.1
 FLUSH_PERIOD = 1.0
 #: Default bounded wait for the topics to appear [s].
 DEFAULT_WAIT = 10.0
+#: Longest time spent writing the messages that arrived before the stop [s].
+DRAIN_LIMIT = 2.0
+#: The drain ends once no message arrives for this long [s].
+DRAIN_QUIET = 0.05
 
 
 def message_class(msgtype: str) -> Any:
@@ -373,6 +380,27 @@ class RecordNode(Node):
 
         return on_message
 
+    def drain(self, executor: Executor, limit: float = DRAIN_LIMIT,
+              quiet: float = DRAIN_QUIET) -> int:
+        """Stop discovering and flushing, then write what is already queued; return how many.
+
+        A stop (Ctrl-C, SIGTERM, ``--duration``) can come while the subscriptions hold
+        messages that DDS has delivered and acknowledged but no callback has taken yet (up to
+        :data:`DEPTH` per topic). They are written here, until nothing arrives for ``quiet``
+        seconds or ``limit`` seconds have passed.
+        """
+        self._poll_timer.cancel()
+        self._flush_timer.cancel()
+        before = self.message_count
+        deadline = time.monotonic() + limit
+        context = executor.context
+        while context.ok() and time.monotonic() < deadline:
+            count = self.message_count
+            executor.spin_once(timeout_sec=quiet)
+            if self.message_count == count:
+                break
+        return self.message_count - before
+
     def summary(self) -> str:
         """Return one line: messages per topic, and what was not recorded."""
         parts = [f'{t.name} {t.count}' for t in self.topics.values() if t.recording]
@@ -416,11 +444,14 @@ def main(args: list[str] | None = None) -> int:
               f'positive time [s]', file=sys.stderr)
         return 2
     try:
-        rclpy.init(args=argv)
+        # The signals are handled here, not by rclpy: its handler shuts the context down at
+        # once, and the messages already queued would be lost.
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as err:  # rclpy's RCLError: malformed --ros-args
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         print(f'{NODE_NAME}: error: {first}', file=sys.stderr)
         return 2
+    stopped = _stop_on_signals()
     compression = None if options.compression == 'none' else options.compression
     try:
         writer = BagWriter(options.output, compression=compression,
@@ -435,7 +466,8 @@ def main(args: list[str] | None = None) -> int:
                           duration=options.duration)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spin_until(executor, lambda: node.done)
+        spin_until(executor, lambda: node.done or bool(stopped))
+        node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except NullspaceCollisionError as err:
@@ -450,6 +482,14 @@ def main(args: list[str] | None = None) -> int:
     if node is None or all(not t.recording for t in node.topics.values()):
         return 1
     return 0
+
+
+def _stop_on_signals() -> list[int]:
+    """Note SIGINT and SIGTERM in the returned list instead of stopping at once."""
+    received: list[int] = []
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda signum, _frame: received.append(signum))
+    return received
 
 
 if __name__ == '__main__':
