@@ -23,10 +23,10 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 import yaml
 
-from nullspace_collision.bag import open_bag, read_joint_states, read_topic_arrays
+from nullspace_collision.bag import BagWriter, open_bag, read_joint_states, read_topic_arrays
 from nullspace_collision.bag.definitions import bag_typestore, jazzy_typestore, same_definition
 from nullspace_collision.exceptions import InvalidValue
-from nullspace_collision.nodes.record_node import installed_definition, message_class
+from nullspace_collision.nodes.record_node import RecordNode, installed_definition, message_class
 
 BIN = Path(sys.executable).parent
 JOINTS = [f'joint{k}' for k in range(1, 7)]
@@ -57,12 +57,22 @@ class Publishers:
 
     def __init__(self, context):
         from rclpy.node import Node
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import (
+            DurabilityPolicy,
+            QoSProfile,
+            ReliabilityPolicy,
+            qos_profile_sensor_data,
+        )
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool
 
         self.node = Node('talker', context=context)
-        self.js = self.node.create_publisher(JointState, '/xarm/joint_states', 10)
+        # Transient-local, keeping every sample: DDS discovery is not symmetric, so the
+        # recorder's reader may match this writer after the writer has matched it and the
+        # first samples are sent; a late-matching reader still gets all of them.
+        latched = QoSProfile(depth=COUNT, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.js = self.node.create_publisher(JointState, '/xarm/joint_states', latched)
         self.flag = self.node.create_publisher(Bool, 'flag', qos_profile_sensor_data)
         self.JointState, self.Bool = JointState, Bool
         self.rng = np.random.default_rng(7)
@@ -73,9 +83,15 @@ class Publishers:
         return self.js.get_subscription_count() > 0 and self.flag.get_subscription_count() > 0
 
     def publish(self, count: int) -> None:
-        """Publish ``count`` pairs, 2 ms apart (the order is what matters, not the pace)."""
-        for _ in range(count):
-            k = len(self.sent)
+        """Publish ``count`` JointStates, then, once the recorder has them all, ``count`` Bools.
+
+        The reliable topic's acknowledgement shows that the recorder's side of discovery is
+        done too; only then can the best-effort flags, which nothing repeats, all arrive.
+        """
+        from rclpy.duration import Duration
+
+        first = len(self.sent)
+        for k in range(first, first + count):
             values = self.rng.normal(size=6)
             msg = self.JointState()
             msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000 + k, 1000 * k
@@ -85,8 +101,12 @@ class Publishers:
             msg.velocity = (2 * values).tolist()
             msg.effort = (-values).tolist()
             self.js.publish(msg)
-            self.flag.publish(self.Bool(data=bool(k % 3 == 0)))
             self.sent.append((msg.header.stamp.sec * 10**9 + 1000 * k, values, k % 3 == 0))
+            time.sleep(0.002)
+        assert self.js.wait_for_all_acked(Duration(seconds=DEADLINE)), \
+            'the recorder never acknowledged the joint states'
+        for _, _, flag in self.sent[first:]:
+            self.flag.publish(self.Bool(data=flag))
             time.sleep(0.002)
 
     def close(self) -> None:
@@ -120,8 +140,11 @@ def recorded_until_close(out: Path, talker: Publishers, stop_signal: int | None,
     return process.returncode, err
 
 
-def check_bag(out: Path, talker: Publishers) -> None:
-    """The bag holds what was published; rosbags, mcap and this package agree."""
+def check_bag(out: Path, talker: Publishers, err: str) -> None:
+    """The bag holds what was published; rosbags, mcap and this package agree.
+
+    ``err`` is the recorder's output (its summary counts what it wrote), shown on a failure.
+    """
     sent_stamps = [s for s, _, _ in talker.sent]
     # rosbags' rosbag2 reader (directory + metadata.yaml).
     with RosbagsReader(out) as reader:
@@ -136,8 +159,8 @@ def check_bag(out: Path, talker: Publishers) -> None:
             else:
                 stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
                 assert list(msg.name) == JOINTS and msg.header.frame_id == 'joint-state data'
-    assert stamps == sent_stamps
-    assert flags == [f for _, _, f in talker.sent]
+    assert stamps == sent_stamps, err
+    assert flags == [f for _, _, f in talker.sent], err
     # The mcap library, with the definitions the bag carries.
     files = sorted(out.glob('*.mcap'))
     decoded = 0
@@ -166,7 +189,7 @@ def test_record_writes_a_bag_that_rosbags_and_mcap_read(tmp_path, talker):
     out = tmp_path / 'bag'
     code, err = recorded_until_close(out, talker, None, extra=('--duration', '6', '--wait', '1'))
     assert code == 0, err
-    check_bag(out, talker)
+    check_bag(out, talker, err)
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
     assert meta['message_count'] == 2 * COUNT
@@ -175,6 +198,7 @@ def test_record_writes_a_bag_that_rosbags_and_mcap_read(tmp_path, talker):
     assert js['message_count'] == COUNT and flag['message_count'] == COUNT
     assert js['topic_metadata']['type_description_hash'].startswith('RIHS01_')
     assert js['topic_metadata']['offered_qos_profiles'][0]['reliability'] == 'reliable'
+    assert js['topic_metadata']['offered_qos_profiles'][0]['durability'] == 'transient_local'
     assert flag['topic_metadata']['offered_qos_profiles'][0]['reliability'] == 'best_effort'
     with open(next(out.glob('*.mcap')), 'rb') as stream:
         schemas = {s.name: s for s in make_reader(stream).get_summary().schemas.values()}
@@ -194,9 +218,34 @@ def test_record_closes_the_bag_cleanly_on_a_signal(tmp_path, talker, stop_signal
     code, err = recorded_until_close(out, talker, stop_signal, extra=('--wait', '1'))
     assert code == 0, err
     assert (out / 'metadata.yaml').is_file()
-    check_bag(out, talker)
+    check_bag(out, talker, err)
     with open_bag(out) as bag:
         assert bag.metadata is not None and bag.metadata.message_count == 2 * COUNT
+
+
+def test_a_stop_still_writes_what_has_arrived(tmp_path, talker, ros_context):
+    """Messages DDS has delivered but no callback has taken yet are written by drain()."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    with BagWriter(tmp_path / 'bag') as writer:
+        node = RecordNode(writer, ['/xarm/joint_states'], context=ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(node)
+        try:
+            deadline = time.monotonic() + DEADLINE
+            while not (node.topics['/xarm/joint_states'].recording
+                       and talker.js.get_subscription_count() > 0):
+                assert time.monotonic() < deadline, 'record never subscribed'
+                executor.spin_once(timeout_sec=0.02)
+            talker.publish(COUNT)  # acknowledged, so queued in the recorder's subscription
+            assert node.message_count == 0  # nothing spun since: no callback has run
+            assert node.drain(executor) == COUNT
+            assert node.drain(executor, limit=0.5) == 0  # bounded when nothing is left
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    arrays = read_joint_states(tmp_path / 'bag', '/xarm/joint_states', JOINTS)
+    np.testing.assert_array_equal(arrays.position, np.array([v for _, v, _ in talker.sent]))
 
 
 def test_record_exits_1_when_no_topic_appears(tmp_path, ros_domain):
