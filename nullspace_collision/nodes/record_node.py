@@ -88,8 +88,6 @@ FLUSH_PERIOD = 1.0
 DEFAULT_WAIT = 10.0
 #: Longest time spent writing the messages that arrived before the stop [s].
 DRAIN_LIMIT = 2.0
-#: The drain ends once no message arrives for this long [s].
-DRAIN_QUIET = 0.05
 
 
 def message_class(msgtype: str) -> Any:
@@ -381,13 +379,13 @@ class RecordNode(Node):
         return on_message
 
     def drain(self, executor: Executor, limit: float = DRAIN_LIMIT,
-              quiet: float = DRAIN_QUIET) -> int:
+              quiet: float = 0.05) -> int:
         """Stop discovering and flushing, then write what is already queued; return how many.
 
         A stop (Ctrl-C, SIGTERM, ``--duration``) can come while the subscriptions hold
         messages that DDS has delivered and acknowledged but no callback has taken yet (up to
         :data:`DEPTH` per topic). They are written here, until nothing arrives for ``quiet``
-        seconds or ``limit`` seconds have passed.
+        seconds or ``limit`` seconds [s] have passed.
         """
         self._poll_timer.cancel()
         self._flush_timer.cancel()
