@@ -10,7 +10,9 @@ launch system (``demo``, the DDS integration tests, the benchmarks):
 - :func:`ros_environment`: the children's environment, DDS on loopback in that domain;
 - :class:`Child`: a node process with its output in a log file, stopped with SIGINT, then
   SIGTERM, then SIGKILL, each after a bounded wait, and ended by Linux when its parent
-  dies (no orphan keeps publishing into a domain that is leased again later).
+  dies (no orphan keeps publishing into a domain that is leased again later);
+- :class:`StopOnSignal`: the other side, a process asked to stop by SIGINT or SIGTERM that
+  finishes its work first (``demo`` stops its children, ``record`` writes what has arrived).
 
 No rclpy here: this module only starts and stops processes.
 """
@@ -27,11 +29,11 @@ import signal
 import subprocess
 import sys
 import tempfile
-from typing import IO
+from typing import IO, Any
 
 from .exceptions import ConfigError
 
-__all__ = ['LOCK_DIR', 'STOP_WAITS', 'Child', 'DomainLease', 'console_command',
+__all__ = ['LOCK_DIR', 'STOP_WAITS', 'Child', 'DomainLease', 'StopOnSignal', 'console_command',
            'ros_environment']
 
 #: Lock files of the ROS domains in use, one ``<id>.lock`` per domain.
@@ -195,3 +197,30 @@ class Child:
                 continue
         code = self.process.poll()
         return -9 if code is None else code
+
+
+class StopOnSignal:
+    """While active, SIGINT and SIGTERM set :attr:`requested` instead of stopping the process.
+
+    The handlers in place before are put back on exit. A node process that uses it starts
+    rclpy with ``signal_handler_options=SignalHandlerOptions.NO``, or rclpy's own handler
+    would still shut the context down.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.requested = signum
+
+    def __enter__(self) -> StopOnSignal:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)

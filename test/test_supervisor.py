@@ -3,14 +3,22 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+import signal
 import sys
 import time
 
 import pytest
 
 from nullspace_collision.exceptions import ConfigError
-from nullspace_collision.supervisor import Child, DomainLease, console_command, ros_environment
+from nullspace_collision.supervisor import (
+    Child,
+    DomainLease,
+    StopOnSignal,
+    console_command,
+    ros_environment,
+)
 
 #: A child that ignores SIGINT, says so, and sleeps until SIGTERM ends it.
 STUBBORN = ('import signal, sys, time\n'
@@ -73,3 +81,17 @@ def test_console_scripts_are_found_beside_the_interpreter() -> None:
     """The venv's detector script is used when present, else ``python -m`` of the module."""
     assert console_command('detector', 'x.y') == [str(Path(sys.executable).parent / 'detector')]
     assert console_command('no-such-script', 'x.y') == [sys.executable, '-m', 'x.y']
+
+
+@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_stop_on_signal_notes_the_signal_and_restores_the_handler(number) -> None:
+    """Inside the block a signal is noted, not acted on; afterwards the old handler is back."""
+    before = signal.getsignal(number)
+    with StopOnSignal() as stop:
+        assert stop.requested is None
+        os.kill(os.getpid(), number)
+        deadline = time.monotonic() + 5.0
+        while stop.requested is None and time.monotonic() < deadline:
+            time.sleep(0.001)  # Python runs the handler between bytecodes of the main thread
+        assert stop.requested == number
+    assert signal.getsignal(number) is before

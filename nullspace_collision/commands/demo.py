@@ -49,7 +49,6 @@ import json
 import math
 import os
 from pathlib import Path
-import signal
 import sys
 import tempfile
 import time
@@ -61,7 +60,7 @@ from ..config import build_model, build_pipeline
 from ..detector_setup import DetectorSetup, detector_setup, write_ros_params
 from ..exceptions import ConfigError, InvalidValue
 from ..live_recording import LiveRecorder, LiveSample, live_inputs
-from ..supervisor import Child, DomainLease, console_command, ros_environment
+from ..supervisor import Child, DomainLease, StopOnSignal, console_command, ros_environment
 from ..values import is_number
 
 __all__ = [
@@ -325,7 +324,7 @@ def _run(plan: _Plan, log_dir: str | None, say: Say) -> _Seen:
         samples: list[LiveSample] = []
         interrupted = True
         try:
-            with _StopOnSignal() as stop:
+            with StopOnSignal() as stop:
                 children.append(_start_detector(params_file, env, Path(tmp)))
                 if _wait_for_detector(monitor, stop, children):
                     children.append(_start_mock(plan, env, Path(tmp)))
@@ -360,7 +359,7 @@ def _start_mock(plan: _Plan, env: dict[str, str], tmp: Path) -> Child:
         env, tmp / 'mock_xarm.log')
 
 
-def _wait_for_detector(monitor: _Monitor, stop: _StopOnSignal,
+def _wait_for_detector(monitor: _Monitor, stop: StopOnSignal,
                        children: Sequence[Child]) -> bool:
     """Wait until the detector's outputs reach the demo; False if asked to stop first."""
     deadline = time.monotonic() + STARTUP_TIMEOUT
@@ -465,28 +464,6 @@ def format_summary(summary: dict[str, Any]) -> str:
     return '\n'.join(lines)
 
 
-class _StopOnSignal:
-    """While active, SIGINT and SIGTERM ask the demo to stop instead of killing it."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.requested: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        self.requested = signum
-
-    def __enter__(self) -> _StopOnSignal:
-        for sig in self.SIGNALS:
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-
 @contextlib.contextmanager
 def _work_dir(path: str | None) -> Iterator[Path]:
     """Yield ``path`` (created), or a temporary directory removed afterwards."""
@@ -506,7 +483,7 @@ def _check_alive(children: Sequence[Child]) -> None:
             raise ConfigError(f'{child.name} exited with code {code}:\n{child.tail()}')
 
 
-def _watch(monitor: _Monitor, stop: _StopOnSignal, children: Sequence[Child], plan: _Plan,
+def _watch(monitor: _Monitor, stop: StopOnSignal, children: Sequence[Child], plan: _Plan,
            say: Say) -> tuple[list[LiveSample], bool]:
     """Collect samples until ``expected`` are in, the stream stalls, or shutdown."""
     window = _Window(plan, say)

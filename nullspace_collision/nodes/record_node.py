@@ -36,7 +36,6 @@ from dataclasses import dataclass
 import importlib
 import os
 from pathlib import Path
-import signal
 import sys
 import time
 from typing import Any
@@ -61,6 +60,7 @@ from ..bag import BagWriter
 from ..bag.definitions import message_definition as bundled_definition
 from ..cli import OneLineParser
 from ..exceptions import InvalidValue, NullspaceCollisionError
+from ..supervisor import StopOnSignal
 from .spinning import spin_until
 
 __all__ = [
@@ -449,7 +449,12 @@ def main(args: list[str] | None = None) -> int:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         print(f'{NODE_NAME}: error: {first}', file=sys.stderr)
         return 2
-    stopped = _stop_on_signals()
+    with StopOnSignal() as stop:
+        return _record(options, lambda: stop.requested is not None)
+
+
+def _record(options: argparse.Namespace, stopped: Callable[[], bool]) -> int:
+    """Record as ``options`` say until done or ``stopped()``; return the exit code."""
     compression = None if options.compression == 'none' else options.compression
     try:
         writer = BagWriter(options.output, compression=compression,
@@ -464,7 +469,7 @@ def main(args: list[str] | None = None) -> int:
                           duration=options.duration)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spin_until(executor, lambda: node.done or bool(stopped))
+        spin_until(executor, lambda: node.done or stopped())
         node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -480,15 +485,6 @@ def main(args: list[str] | None = None) -> int:
     if node is None or all(not t.recording for t in node.topics.values()):
         return 1
     return 0
-
-
-def _stop_on_signals() -> list[int]:
-    """Note SIGINT and SIGTERM in the returned list instead of stopping at once."""
-    received: list[int] = []
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda signum, _frame: received.append(signum))
-    return received
-
 
 if __name__ == '__main__':
     sys.exit(main())
