@@ -202,9 +202,10 @@ class Child:
 class StopOnSignal:
     """While active, SIGINT and SIGTERM set :attr:`requested` instead of stopping the process.
 
-    The handlers in place before are put back on exit. A node process that uses it starts
-    rclpy with ``signal_handler_options=SignalHandlerOptions.NO``, or rclpy's own handler
-    would still shut the context down.
+    The handlers in place before are put back on exit. With rclpy, enter it after
+    ``rclpy.init`` or start rclpy with ``signal_handler_options=SignalHandlerOptions.NO``:
+    rclpy's own handler, installed by ``rclpy.init``, passes a signal on to the handler it
+    found and shuts the context down too (checked with SIGTERM on rclpy 7, Jazzy).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
