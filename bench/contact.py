@@ -46,13 +46,17 @@ from detection_quality import (
     step_events,
 )
 import numpy as np
-from scipy.stats import chi2
 
 from nullspace_collision.arrays import FloatArray
 from nullspace_collision.calibration import noise_covariance
 from nullspace_collision.config import build_pipeline
 from nullspace_collision.core.detector import DetectionPipeline
-from nullspace_collision.core.isolation import ISOLATION_LEVEL, link_frames, segment_end
+from nullspace_collision.core.isolation import (
+    fit_point_forces,
+    link_frames,
+    residual_bound,
+    segment_end,
+)
 from nullspace_collision.core.model import RobotModel
 from nullspace_collision.sim import Scenario, SimRun, Simulator, load_scenario, sample_program
 
@@ -169,14 +173,24 @@ def blind_spot(threshold: float, seeds: Sequence[int]) -> dict[str, Any]:
     return out
 
 
+def _contact_noise(pipe: DetectionPipeline) -> FloatArray:
+    """Return the noise covariance of the isolation's contact torque over free motion.
+
+    That torque is a 50 ms difference, so the covariance is that of 50 ms differences of
+    ``pipe``'s compensated torque (seed 0).
+    """
+    free = simulate(load_scenario('free_motion'), 0)
+    tau_free = pipe.process(free.q, free.dq, free.effort).tau_ext
+    pipe.reset()
+    lag = int(round(0.05 * free.rate_hz))
+    return noise_covariance(tau_free[lag:] - tau_free[:-lag])
+
+
 def isolation(threshold: float, seeds: Sequence[int],
               locations: Sequence[str]) -> dict[str, Any]:
     """Return the isolation's link rate and force error on 20 N steps at ``locations``."""
     pipe = build_pipeline(identified_config(threshold))
-    free = simulate(load_scenario('free_motion'), 0)
-    tau_free = pipe.process(free.q, free.dq, free.effort).tau_ext
-    lag = int(round(0.05 * free.rate_hz))  # the isolation's torque is a 50 ms difference
-    pipe.contact_noise = noise_covariance(tau_free[lag:] - tau_free[:-lag])
+    pipe.contact_noise = _contact_noise(pipe)
     out: dict[str, Any] = {}
     for name in locations:
         link, point, direction = LOCATIONS[name]
@@ -255,13 +269,9 @@ def identifiability(locations: Sequence[str]) -> dict[str, Any]:
     working from the joint torques alone can tell those links apart in that posture.
     """
     pipe = build_pipeline(identified_config(1.0))
-    free = simulate(load_scenario('free_motion'), 0)
-    tau_free = pipe.process(free.q, free.dq, free.effort).tau_ext
-    lag = int(round(0.05 * free.rate_hz))
-    sigma = noise_covariance(tau_free[lag:] - tau_free[:-lag])
-    weight = np.linalg.inv(np.linalg.cholesky(sigma))
+    sigma = _contact_noise(pipe)
     model = pipe.model
-    bound = float(chi2.isf(ISOLATION_LEVEL, max(model.n - 3, 1)))
+    bound = residual_bound(model.n)
     grids = _link_points(model)
     out: dict[str, Any] = {'chi2_bound': bound, 'box_m': LINK_BOX, 'grid': LINK_GRID,
                            'locations': {}}
@@ -271,16 +281,13 @@ def identifiability(locations: Sequence[str]) -> dict[str, Any]:
         a, b = next(iter(segments(run.collision)))
         q, force = run.q[(a + b) // 2], run.collision_wrench[(a + b) // 2, :3]
         tau = model.point_jacobian(q, link, point)[:3].T @ force
-        wt = weight @ tau
         best: dict[str, float] = {}
         for other, grid in grids.items():
             if other == link:  # the true point explains it exactly: the check's sanity
                 grid = np.vstack([grid, point])
             jac = np.stack([model.point_jacobian(q, other, g)[:3] for g in grid])
-            wd = weight @ np.swapaxes(jac, -1, -2)
-            fit = (np.linalg.pinv(wd) @ wt[:, None])[..., 0]
-            res = np.sum((wt - (wd @ fit[..., None])[..., 0]) ** 2, axis=-1)
-            best[other] = float(res.min())
+            _, residual = fit_point_forces(jac, tau, sigma)
+            best[other] = float(np.min(residual ** 2))
         out['locations'][name] = {
             'link': link, 'force_n': force.tolist(), 'tau_nm': tau.tolist(),
             'min_residual2': best,

@@ -42,8 +42,8 @@ from ..arrays import FloatArray
 from ..exceptions import DimensionMismatch
 from .model import RobotModel, skew
 
-__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator', 'difference_covariance', 'link_frames',
-           'segment_end']
+__all__ = ['ISOLATION_LEVEL', 'Contact', 'ContactIsolator', 'difference_covariance',
+           'fit_point_forces', 'link_frames', 'residual_bound', 'segment_end']
 
 #: The probability that noise alone makes the right candidate fail to explain the torque.
 ISOLATION_LEVEL = 1e-3
@@ -132,6 +132,35 @@ def segment_end(model: RobotModel, joint: int) -> FloatArray:
     return np.asarray(tip.placement.act(model.tcp_offset), dtype=float)
 
 
+def residual_bound(n: int) -> float:
+    """Return the squared whitened residual within which a point force explains a torque.
+
+    The chi-square quantile at :data:`ISOLATION_LEVEL` with ``n - 3`` degrees of freedom (at
+    least one): ``n`` joint torques, three force components fitted.
+    """
+    return float(chi2.isf(ISOLATION_LEVEL, max(n - 3, 1)))
+
+
+def fit_point_forces(jac: FloatArray, tau: FloatArray,
+                     covariance: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Fit a force at each of K points to ``tau`` by whitened least squares.
+
+    Args:
+        jac: the points' linear Jacobians (K, 3, n).
+        tau: the contact torque [N·m], (n,).
+        covariance: its noise covariance [N²·m²], (n, n).
+
+    Returns:
+        The forces [N], (K, 3), and the whitened residual norms, (K,).
+    """
+    weight = np.linalg.inv(np.linalg.cholesky(covariance))
+    wd = weight @ np.swapaxes(jac, -1, -2)  # (K, n, 3)
+    wt = weight @ tau
+    force = (np.linalg.pinv(wd) @ wt[:, None])[..., 0]
+    residual = np.linalg.norm(wt - (wd @ force[..., None])[..., 0], axis=-1)
+    return force, residual
+
+
 class ContactIsolator:
     """The point-force fit of the module docstring on one model.
 
@@ -161,9 +190,7 @@ class ContactIsolator:
                        for j in set(joints)}
         self._body_placement = {j: pm.frames[bodies[j]].placement if j in bodies
                                 else pin.SE3.Identity() for j in set(joints)}
-        #: chi-square quantiles at ISOLATION_LEVEL by degrees of freedom.
-        self._quantiles = [0.0] + [float(chi2.isf(ISOLATION_LEVEL, d))
-                                   for d in range(1, model.n + 1)]
+        self._bound = residual_bound(model.n)
 
     @property
     def candidates(self) -> int:
@@ -206,16 +233,12 @@ class ContactIsolator:
             raise DimensionMismatch('isolate', f'q ({n},), tau ({n},), covariance ({n}, {n})',
                                     (qa.shape, tau.shape, sigma.shape))
         jac, where = self._point_jacobians(qa, np.arange(self.candidates))
-        weight = np.linalg.inv(np.linalg.cholesky(sigma))
-        wd = weight @ np.swapaxes(jac, -1, -2)  # (K, n, 3)
-        wt = weight @ tau
-        force = (np.linalg.pinv(wd) @ wt[:, None])[..., 0]
-        residual = np.linalg.norm(wt - (wd @ force[..., None])[..., 0], axis=-1)
+        force, residual = fit_point_forces(jac, tau, sigma)
         # A link can be hit only up to the last joint with a significant contact torque: a
         # more distal candidate on its joints' axes (a wrist centre) would explain anything.
         significant = np.flatnonzero(np.abs(tau) > SIGNIFICANT * np.sqrt(np.diag(sigma)))
         last = int(significant[-1]) + 1 if significant.size else 1
-        explained = (residual ** 2 <= self._quantiles[max(n - 3, 1)]) & (self._joints <= last)
+        explained = (residual ** 2 <= self._bound) & (self._joints <= last)
         if np.any(explained):  # the most distal link that explains the torque
             distal = int(self._joints[explained].max())
             mine = np.flatnonzero(explained & (self._joints == distal))
