@@ -125,7 +125,7 @@ def _plan_cartesian(f: Fields, model: RobotModel) -> tuple[tuple[Segment, ...],
             f.fail(f'waypoints.{key}', key, 'a command number (integer >= 1) as the key')
         point = f.check_vector(f'waypoints.{key}', value, 3, low=-bound, high=bound,
                                 unit='m')
-        waypoints[key] = point
+        waypoints[int(key)] = point
     sequence = f.items('sequence')
     if len(sequence) < 2:
         f.fail('sequence', sequence, 'at least two command numbers')
