@@ -146,11 +146,11 @@ def detector_setup(config: str | Path | None = None, identified: str | Path | No
     if changes:
         cfg = cfg.with_changes(changes)
         source += ' with ' + ', '.join(f'{k} {v}' for k, v in changes.items())
-    if threshold is not None and threshold != 'auto' and not is_number(threshold):
-        raise InvalidValue('threshold', repr(threshold), "a number [N·m], 'auto' or None")
     if is_number(threshold):
         cfg = cfg.with_changes({'threshold': float(threshold)})
         return DetectorSetup(cfg, source, '--threshold')
+    if threshold is not None and threshold != 'auto':
+        raise InvalidValue('threshold', repr(threshold), "a number [N·m], 'auto' or None")
     if threshold is None and identified is None and not changes and sets_threshold(path):
         return DetectorSetup(cfg, source, f'from {path.name}')
     cal = calibrated_threshold(cfg, scenario, rate_hz, seed)
