@@ -285,7 +285,8 @@ def _plan(duration: float | None, scenario: str, rate_hz: float | None, seed: in
     """Check the arguments, load the scenario and choose the detector's parameters."""
     from ..sim import Simulator
 
-    if duration is not None and not (math.isfinite(duration) and duration > 0.0):
+    if duration is not None and not (is_number(duration) and math.isfinite(duration)
+                                     and duration > 0.0):
         raise InvalidValue('--duration', duration, 'a positive time [s]')
     if not is_number(seed, integer=True) or seed < 0:
         raise InvalidValue('--seed', seed, 'a non-negative integer')
