@@ -58,7 +58,7 @@ class Calibration:
         duration: time covered [s].
         max_norm: ``max ||tau_n||`` [N·m].
         max_time: when it occurred [s after the first sample].
-        quantile: the quantile level [-] (0.999).
+        quantile: the quantile level [-] (by default :data:`DEFAULT_QUANTILE`).
         quantile_norm: that quantile of ``||tau_n||`` [N·m].
         factor: the safety factor [-] (the paper's, :data:`PAPER_SAFETY_FACTOR`).
         paper_threshold: ``factor * max_norm`` [N·m].
