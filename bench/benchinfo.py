@@ -80,38 +80,40 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def bench_parser(doc: str, name: str, plot: Path, quick: str) -> argparse.ArgumentParser:
+def bench_parser(doc: str, name: str, plot: Path | None, quick: str) -> argparse.ArgumentParser:
     """Return the argument parser a simulation benchmark shares: --quick, --out, --plot.
+
+    The parsed arguments also carry ``name`` and ``plot`` for :func:`finish`.
 
     Args:
         doc: the script's docstring (its first line describes it).
         name: the result's name (``bench/results/<name>.json``).
-        plot: the default plot file.
+        plot: the default plot file (None: the benchmark draws none).
         quick: what ``--quick`` runs.
     """
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help=quick)
     parser.add_argument('--out', help=f'result file (default bench/results/{name}.json)')
-    parser.add_argument('--plot', help=f'plot file (default {plot})')
+    shown = '(none)' if plot is None else plot.relative_to(RESULTS.parents[1])
+    parser.add_argument('--plot', help=f'plot file (default {shown})')
+    parser.set_defaults(result_name=name, default_plot=plot)
     return parser
 
 
-def finish(name: str, payload: dict[str, Any], args: argparse.Namespace,
-           draw: Callable[[Path], Path] | None = None, plot: Path | None = None) -> int:
+def finish(payload: dict[str, Any], args: argparse.Namespace,
+           draw: Callable[[Path], Path] | None = None) -> int:
     """End a :func:`bench_parser` benchmark: write the result, draw its plot, say where; 0.
 
     The plot is drawn on a full run (no ``--out``) or when ``--plot`` names a file.
 
     Args:
-        name: the result's name (``bench/results/<name>.json``).
         payload: the result, with ``runtime_s`` and ``load_average``.
-        args: the parsed ``--out`` and ``--plot``.
+        args: the parsed arguments (``--out``, ``--plot``, the result's name, the plot).
         draw: draws the plot to the path it is given and returns it (None: no plot).
-        plot: the default plot file.
     """
-    print(f'\nwrote {write_result(name, payload, args.out)}')
-    if draw is not None and plot is not None and (args.out is None or args.plot):
-        print(f'wrote {draw(Path(args.plot) if args.plot else plot)}')
+    print(f'\nwrote {write_result(args.result_name, payload, args.out)}')
+    if draw is not None and (args.out is None or args.plot):
+        print(f'wrote {draw(Path(args.plot) if args.plot else args.default_plot)}')
     print(f'runtime {payload["runtime_s"]:.0f} s, load {payload["load_average"]}')
     return 0
 

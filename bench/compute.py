@@ -31,8 +31,8 @@ import sys
 import time
 from typing import Any
 
-from benchinfo import print_table
-from detection_quality import identified_config, load_average, save
+from benchinfo import print_table, write_result
+from detection_quality import identified_config, load_average
 import numpy as np
 
 from nullspace_collision.calibration import noise_covariance
@@ -170,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print_table(['stage', 'p50 [µs]', 'p99 [µs]', 'mean [µs]'], rows)
     for label, v in batches.items():
         print(f'batch engine, {label}: {v["samples_per_s"]:,} samples/s')
-    print(f'\nwrote {save(payload, args.out, NAME)}')
+    print(f'\nwrote {write_result(NAME, payload, args.out)}')
     print(f'load {payload["load_average"]}')
     return 0
 

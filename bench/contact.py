@@ -26,7 +26,6 @@ Writes ``bench/results/contact.json``. Run: ``.venv/bin/python bench/contact.py`
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 import sys
 import time
 from typing import Any
@@ -297,7 +296,7 @@ def identifiability(locations: Sequence[str]) -> dict[str, Any]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; return 0."""
-    parser = bench_parser(__doc__, NAME, Path('(none)'), 'a smoke run: one seed, fewer cases')
+    parser = bench_parser(__doc__, NAME, None, 'a smoke run: one seed, fewer cases')
     args = parser.parse_args(argv)
     seeds = SEEDS[:1] if args.quick else SEEDS
     start = time.monotonic()
@@ -336,7 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, row in payload['identifiability']['locations'].items():
         print(f"identifiability {name}: the torque is explained by a point on "
               f"{', '.join(row['links_that_explain']) or 'no link'}")
-    return finish(NAME, payload, args)
+    return finish(payload, args)
 
 
 if __name__ == '__main__':

@@ -39,7 +39,7 @@ import sys
 import time
 from typing import Any
 
-from benchinfo import bench_parser, finish, print_table, save_figure, write_result
+from benchinfo import bench_parser, finish, print_table, save_figure
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -161,11 +161,6 @@ def identified_config(threshold: float | None = None) -> DetectorConfig:
     if threshold is not None:
         changes['threshold'] = float(threshold)
     return nominal.with_changes(changes)
-
-
-def save(payload: dict[str, Any], out: str | None, name: str = NAME) -> Path:
-    """Write the result: ``bench/results/<name>.json``, or ``out`` when given."""
-    return write_result(name, payload, out)
 
 
 def load_average() -> list[float]:
@@ -931,7 +926,7 @@ def plot(payload: dict[str, Any], methods: Sequence[str], path: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; return 0."""
-    parser = bench_parser(__doc__, NAME, PLOT.relative_to(REPO),
+    parser = bench_parser(__doc__, NAME, PLOT,
                           'a smoke run: one seed, few cases')
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else Plan()
@@ -972,7 +967,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     payload['headline'] = headline(payload)
     print_tables(payload, methods)
-    return finish(NAME, payload, args, partial(plot, payload, methods), PLOT)
+    return finish(payload, args, partial(plot, payload, methods))
 
 
 if __name__ == '__main__':

@@ -329,7 +329,7 @@ def plot(result: dict[str, Any], path: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the sweep; return 0."""
-    parser = bench_parser(__doc__, NAME, PLOT.relative_to(REPO),
+    parser = bench_parser(__doc__, NAME, PLOT,
                           'a smoke run: one seed, three motions, link 6 only')
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else Plan()
@@ -346,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         **result,
     }
     print_tables(payload)
-    return finish(NAME, payload, args, functools.partial(plot, payload), PLOT)
+    return finish(payload, args, functools.partial(plot, payload))
 
 
 if __name__ == '__main__':

@@ -37,8 +37,8 @@ import tempfile
 import time
 from typing import Any
 
-from benchinfo import print_table
-from detection_quality import identified_config, load_average, save
+from benchinfo import print_table, write_result
+from detection_quality import identified_config, load_average
 import numpy as np
 
 from nullspace_collision.detector_setup import write_ros_params
@@ -474,7 +474,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           profile['cumulative_us_per_message'].items()) + ' (profiled); relay '
               f"(deserialize and publish): p50 {profile['relay_callback_unprofiled']['p50_us']} "
               f"µs, p99 {profile['relay_callback_unprofiled']['p99_us']} µs")
-    print(f'\nwrote {save(payload, args.out, NAME)}')
+    print(f'\nwrote {write_result(NAME, payload, args.out)}')
     for rate, v in verdict.items():
         print(f"{rate} Hz: p99 ratio {v['p99_ratio']} (target <= {TARGET_RATIO}: "
               f"{v['runs_met']} runs met), detector dropped {v['detector_dropped']}")

@@ -552,7 +552,7 @@ def plot(payload: dict[str, Any], path: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; return 0."""
-    parser = bench_parser(__doc__, NAME, PLOT.relative_to(REPO), 'a smoke run: one short seed')
+    parser = bench_parser(__doc__, NAME, PLOT, 'a smoke run: one short seed')
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else Plan()
     start = time.monotonic()
@@ -578,7 +578,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     payload['load_average'] = {'before': before, 'after': load_average()}
     payload['runtime_s'] = round(time.monotonic() - start, 1)
     print_report(payload)
-    return finish(NAME, payload, args, functools.partial(plot, payload), PLOT)
+    return finish(payload, args, functools.partial(plot, payload))
 
 
 if __name__ == '__main__':
