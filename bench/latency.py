@@ -28,7 +28,7 @@ Run: ``.venv/bin/python bench/latency.py`` (``--quick``: 3 s per rate).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import os
 from pathlib import Path
 import struct
@@ -339,24 +339,25 @@ def profile_callback(samples: Any, count: int, threshold: float) -> dict[str, An
             return {'publication_sequence_number': serial, 'source_timestamp': now,
                     'received_timestamp': now, 'reception_sequence_number': None}
 
-        for k in range(200):
-            callback(message(k), info())
-        clock = time.perf_counter_ns
-        plain = np.empty(count)
-        for k in range(count):
-            data, meta = message(k), info()
-            start = clock()
-            callback(data, meta)
-            plain[k] = (clock() - start) / 1000.0
+        def timed(work: Callable[..., Any], prepare: Callable[[int], tuple[Any, ...]],
+                  warmup: int = 200) -> np.ndarray:
+            """Return ``work(*prepare(k))``'s time [µs] for ``count`` inputs, after a warm-up."""
+            for k in range(warmup):
+                work(*prepare(k))
+            clock = time.perf_counter_ns
+            out = np.empty(count)
+            for k in range(count):
+                args = prepare(k)
+                start = clock()
+                work(*args)
+                out[k] = (clock() - start) / 1000.0
+            return out
+
+        plain = timed(callback, lambda k: (message(k), info()))
         relay = RelayNode(context=context)
-        for k in range(200):
-            relay.publisher.publish(deserialize_message(message(k), JointState))
-        relayed = np.empty(count)
-        for k in range(count):
-            data = message(k)
-            start = clock()
-            relay.publisher.publish(deserialize_message(data, JointState))
-            relayed[k] = (clock() - start) / 1000.0
+        relay_callback = relay.subscription.callback  # rclpy deserializes, then this runs
+        relayed = timed(lambda data: relay_callback(deserialize_message(data, JointState)),
+                        lambda k: (message(k),))
         relay.destroy_node()
         inputs = [(message(k), info()) for k in range(count)]
         profiler = cProfile.Profile()
