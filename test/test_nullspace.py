@@ -453,11 +453,7 @@ def test_orthogonal_projection_is_the_least_squares_residual(name: str, m: int) 
 @pytest.mark.parametrize('m', [1, 2])
 def test_the_three_projections_share_their_null_space(m: int) -> None:
     """Each removes exactly J^T V x: applied after any other, the orthogonal one is unchanged."""
-    model = robot('xarm6')
-    rng = np.random.default_rng(1100 + m)
-    q = regular_configurations(model, rng, 10)
-    v = oblique_directions(rng, m)
-    jac = model.jacobian(q)
+    model, rng, q, jac, v = random_case('xarm6', 1100 + m, 10, m)
     sigma = random_covariance(rng, model.n)
     ortho = NullSpaceProjector(6, 6, v, projection='orthogonal').projector(jac)
     for other in (NullSpaceProjector(6, 6, v).projector(jac),
@@ -470,14 +466,11 @@ def test_the_three_projections_share_their_null_space(m: int) -> None:
 
 def test_whitened_projection_is_the_generalised_least_squares_residual() -> None:
     """'whitened': tau_n = tau - X x_gls, x_gls = argmin (tau - X x)^T Sigma^-1 (tau - X x)."""
-    model = robot('xarm6')
-    rng = np.random.default_rng(1200)
-    q = regular_configurations(model, rng, 15)
-    v = oblique_directions(rng, 2)
+    model, rng, q, jac, v = random_case('xarm6', 1200, 15, 2)
     sigma = random_covariance(rng, 6)
     proj = NullSpaceProjector(6, 6, v, projection='whitened', noise_covariance=sigma)
     tau = rng.normal(size=(15, 6))
-    tau_n = proj.torque(model.jacobian(q), tau)
+    tau_n = proj.torque(jac, tau)
     low = np.linalg.cholesky(sigma)
     for k in range(15):
         x = model.jacobian(q[k]).T @ v
@@ -486,19 +479,16 @@ def test_whitened_projection_is_the_generalised_least_squares_residual() -> None
         np.testing.assert_allclose(tau_n[k], tau[k] - x @ x_gls, atol=1e-9)
     np.testing.assert_allclose(proj.whitening @ low, np.eye(6), atol=1e-10)
     np.testing.assert_allclose(proj.noise_covariance, sigma, rtol=1e-12, atol=1e-12)
-    assert np.all(proj.gain(model.jacobian(q)) == 1.0)
+    assert np.all(proj.gain(jac) == 1.0)
 
 
 def test_whitened_statistic_is_chi_square_under_its_noise_model() -> None:
     """Gaussian torques with covariance Sigma give E[||L^-1 tau_n||^2] = n - m (to 3 %)."""
-    model = robot('xarm6')
-    rng = np.random.default_rng(1300)
-    q = regular_configurations(model, rng, 4000)
-    v = oblique_directions(rng, 1)
+    model, rng, q, jac, v = random_case('xarm6', 1300, 4000, 1)
     sigma = random_covariance(rng, 6)
     proj = NullSpaceProjector(6, 6, v, projection='whitened', noise_covariance=sigma)
     tau = rng.multivariate_normal(np.zeros(6), sigma, size=4000)
-    tau_n = proj.torque(model.jacobian(q), tau)
+    tau_n = proj.torque(jac, tau)
     d2 = np.sum((tau_n @ proj.whitening.T) ** 2, axis=1)
     assert d2.mean() == pytest.approx(5.0, rel=0.03)
     assert np.var(d2) == pytest.approx(2 * 5.0, rel=0.15)  # chi-square: variance 2 (n - m)
