@@ -211,7 +211,7 @@ def test_the_automatic_threshold_is_the_paper_rule_on_a_collision_free_run():
 
 @pytest.mark.parametrize('threshold', [True, 'abc', [1.0]])
 def test_a_threshold_that_is_no_number_nor_auto_is_refused(threshold: object) -> None:
-    """A bool, another word or a list is not a threshold: an error naming it, no calibration."""
+    """A bool, another word or a list is not a threshold: an error that names the threshold."""
     with pytest.raises(InvalidValue, match='threshold'):
         detector_setup(threshold=threshold)  # type: ignore[arg-type]
 
